@@ -6,7 +6,7 @@ import torch
 
 from lidarinspect import io
 from lidarinspect.core import MissingField, ParameterError, PointCloud
-from lidarinspect.data import CatenaryWindows, window_starts
+from lidarinspect.data import CatenaryWindows, adaptive_windows, window_starts
 from lidarinspect.io.manifest import Manifest, SceneEntry, read_manifest, write_manifest
 
 
@@ -94,6 +94,23 @@ def test_recentred_on_window_centroid(catenary_dir, clouds):
         assert np.abs(s["points"][:, :3].numpy()).max() < 10.0
 
 
+def test_recentred_along_travel_only_keeps_sensor_x_y(catenary_dir, clouds):
+    ds = CatenaryWindows(catenary_dir, "val", points=50, frames_per_window=5, recenter="travel")
+    cloud = clouds["cat-3"]
+    for i in range(len(ds)):
+        s = ds[i]
+        f0, f1 = s["frames"].tolist()
+        window = (cloud.fields["frame"] >= f0) & (cloud.fields["frame"] < f1)
+        center = s["center"].numpy()
+        assert np.allclose(center, [0.0, 0.0, cloud.points[window, 2].mean()], atol=1e-6)
+        pts = s["points"][:, :3].numpy().astype(np.float64)
+        absolute = cloud.points[s["index"].numpy()]
+        assert np.allclose(pts[:, :2], absolute[:, :2], rtol=1e-6)  # x, y as stored (absolute)
+        assert np.allclose(pts[:, 2] + center[2], absolute[:, 2], atol=1e-5)
+    with pytest.raises(ParameterError, match="recenter"):
+        CatenaryWindows(catenary_dir, "val", recenter="mean")
+
+
 def test_deterministic_and_set_epoch(catenary_dir):
     a = CatenaryWindows(catenary_dir, "train", points=32, frames_per_window=4, seed=7)
     b = CatenaryWindows(catenary_dir, "train", points=32, frames_per_window=4, seed=7, cache=False)
@@ -142,3 +159,48 @@ def test_same_samples_with_loader_workers(catenary_dir):
     ds = CatenaryWindows(catenary_dir, "train", points=32, frames_per_window=4, seed=3)
     load = lambda workers: [b["index"] for b in torch.utils.data.DataLoader(ds, batch_size=4, num_workers=workers)]  # noqa: E731
     assert all(torch.equal(a, b) for a, b in zip(load(0), load(2), strict=True))
+
+
+def test_adaptive_windows_respect_both_budgets():
+    rng = np.random.default_rng(3)
+    counts = rng.integers(0, 30, 200)
+    counts[50] = 90  # one frame alone over the budget
+    counts[100:130] = 0  # a gap wider than a window
+    frames = np.repeat(np.arange(200), counts)
+    wins = adaptive_windows(frames, width=12, budget=60)
+    for (_, b), (c, _) in zip(wins, wins[1:], strict=False):
+        assert b <= c  # in order, no overlap
+    for a, b in wins:
+        held = counts[a:b].sum()
+        assert 0 < b - a <= 12 and (held <= 60 or b - a == 1)
+    covered = np.zeros(200, bool)
+    for a, b in wins:
+        covered[a:b] = True
+    assert covered[counts > 0].all()
+    assert (50, 51) in wins
+
+
+def test_adaptive_and_cover_score_every_point_once_or_more(catenary_dir, clouds):
+    ds = CatenaryWindows(catenary_dir, "train", points=50, frames_per_window=6, adaptive=True,
+                         cover=True, skip_unlabelled=False)
+    seen = {sid: np.zeros(len(c), bool) for sid, c in clouds.items()}
+    for sid, a, b in ds.windows():
+        held = ((clouds[sid].fields["frame"] >= a) & (clouds[sid].fields["frame"] < b)).sum()
+        assert b - a <= 6 and (held <= 50 or b - a == 1)
+    for i in range(len(ds)):
+        s = ds[i]
+        assert s["points"].shape == (50, 3)
+        seen[s["scene"]][s["index"].numpy()] = True
+    for sid in ("cat-1", "cat-2"):
+        assert seen[sid].all()
+    # cover without adaptive: a 6-frame window holds up to 240 points -> several parts
+    wide = CatenaryWindows(catenary_dir, "train", points=50, frames_per_window=6, cover=True,
+                           skip_unlabelled=False)
+    parts = [wide[i]["part"] for i in range(len(wide))]
+    assert len(wide) > len(wide.windows()) and max(parts) >= 2
+    got = np.zeros(len(clouds["cat-1"]), bool)
+    for i in range(len(wide)):
+        s = wide[i]
+        if s["scene"] == "cat-1":
+            got[s["index"].numpy()] = True
+    assert got.all()

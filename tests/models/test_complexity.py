@@ -8,7 +8,7 @@ import typer
 from torch import nn
 from typer.testing import CliRunner
 
-from lidarinspect.cli.models_cmd import NO_CHECKPOINTS, models
+from lidarinspect.cli.models_cmd import models
 from lidarinspect.core.errors import ParameterError
 from lidarinspect.models import create_model, list_models
 from lidarinspect.models.complexity import (
@@ -111,9 +111,6 @@ def test_models_command_lists_every_model():
     assert "Tu et al., Sensors 2022" in result.output
 
 
-def test_models_command_pretrained_and_bad_points():
-    result = CliRunner().invoke(_app(), ["models", "--pretrained"])
-    assert result.exit_code == 0 and result.output.strip() == NO_CHECKPOINTS
-    assert NO_CHECKPOINTS == "No pretrained checkpoints are shipped yet."
+def test_models_command_bad_points():
     result = CliRunner().invoke(_app(), ["models", "--points", "0"])
     assert isinstance(result.exception, ParameterError)

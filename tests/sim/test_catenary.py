@@ -99,6 +99,14 @@ def test_same_seed_same_scene_other_seed_other_scene() -> None:
     )
 
 
+def test_a_tension_section_starting_at_the_last_support_is_not_a_one_point_wire() -> None:
+    # seed 1009 changes tension section at the last mast of a 500 m line: that section has
+    # no span, so it must not become a wire (it used to raise "tube path must be (k>=2, 3)")
+    scene = generate_catenary(500.0, 1009)
+    contact = scene.mesh.vertices[scene.mesh.faces[scene.mesh.label == CONTACT].ravel()]
+    assert len(contact) > 0 and np.ptp(contact[:, 2]) > 450.0
+
+
 def test_one_km_scene_is_moderate_and_complete() -> None:
     scene = generate_catenary(1000.0, 2)
     assert 30_000 < len(scene.mesh) < 300_000

@@ -289,7 +289,7 @@ def test_evaluate_command_writes_every_output(tmp_path):
 
     from lidarinspect.cli.evaluate_cmd import evaluate
     from lidarinspect.models import create_model
-    from lidarinspect.train.checkpoint import save_checkpoint
+    from lidarinspect.models.checkpoint import save_checkpoint
 
     data = tmp_path / "data"
     data.mkdir()

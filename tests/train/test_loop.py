@@ -82,7 +82,7 @@ def test_fit_writes_log_and_checkpoints_with_their_contract(sim_dir, tmp_path):
     ckpt = load_checkpoint(res.best, expect_schema="catenary", expect_features=["xyz"], expect_model="robotnet")
     c = ckpt.contract
     assert c["model"] == {"name": "robotnet", "kwargs": {"num_classes": 8, "in_channels": 3, "k": 8}}
-    assert c["points_per_sample"] == 64 and c["normalization"]["recenter"] == "window centroid"
+    assert c["points_per_sample"] == 64 and c["normalization"]["recenter"] == "travel"  # auto: a catenary manifest
     assert c["data"]["scenes"] == {"train": ["cat-1"], "val": ["cat-2"], "test": []}
     assert c["data"]["source"] == "manifest" and c["data"]["kind"] == "catenary"
     assert c["metrics"]["best_val_miou"] == pytest.approx(res.best_miou)

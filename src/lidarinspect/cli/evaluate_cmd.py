@@ -87,7 +87,7 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
         raise SchemaMismatch(f"the model was trained on schema '{want.name}' ({', '.join(want.names)}) "
                              f"but this dataset uses '{source.schema}'", data)
     norm = contract.get("normalization") or {}
-    common: dict[str, Any] = {"augment": None}
+    common: dict[str, Any] = {"augment": None, "cover": True}
     points = contract.get("points_per_sample", contract.get("points"))
     if points is not None:
         common["points"] = int(points)
@@ -96,17 +96,23 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     if norm.get("intensity_scale") is not None:
         common["intensity_scale"] = float(norm["intensity_scale"])
     if _dataset_kind(contract) == "windows":
+        recenter = {"centroid": "centroid", "window centroid": "centroid", "travel": "travel"}.get(
+            norm.get("recenter", "centroid"))
+        if recenter is None:
+            raise ParameterError(f"the checkpoint's normalization.recenter {norm.get('recenter')!r} is not "
+                                 "'centroid' or 'travel'; it was not written by this version of lidarinspect")
         return CatenaryWindows(source, split, frames_per_window=int(norm.get("frames_per_window", 8)),
-                               stride=norm.get("stride"), **common)
+                               stride=norm.get("stride"), recenter=recenter,
+                               adaptive=bool(norm.get("adaptive", False)), **common)
     return RoomBlocks(source, split, block_size=float(norm.get("block_size", 1.0)),
                       stride=float(norm.get("stride", 0.5)), **common)
 
 
 def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:
     """(model in eval mode on ``device``, contract) of a checkpoint."""
-    from ..train.checkpoint import load_checkpoint
+    from ..models.pretrained import resolve_checkpoint
 
-    ckpt = load_checkpoint(checkpoint)
+    ckpt = resolve_checkpoint(checkpoint)
     model = getattr(ckpt, "model", None)
     if model is None:
         build = ckpt.build_model
@@ -115,7 +121,8 @@ def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:
 
 
 def evaluate(
-    checkpoint: Annotated[Path, typer.Argument(help="Checkpoint (.safetensors) written by `lidarinspect train`.")],
+    checkpoint: Annotated[Path, typer.Argument(help="Checkpoint (.safetensors) written by `lidarinspect train`, "
+                                                    "or a pretrained name (`lidarinspect models --pretrained`).")],
     data: Annotated[Path, typer.Argument(help="Dataset folder (manifest.json), S3DIS root or folder of labelled clouds.")],
     split: Annotated[str, typer.Option(help="Split to evaluate: train, val or test.")] = "test",
     out: Annotated[Path, typer.Option("-o", "--out", help="Output folder for report.json/.csv/.md and confusion.png (created).")] = Path("eval_out"),

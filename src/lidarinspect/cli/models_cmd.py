@@ -5,29 +5,53 @@ torch is imported only when the command runs, so the CLI starts fast.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from ..core.errors import ParameterError
 
-__all__ = ["models", "NO_CHECKPOINTS"]
+__all__ = ["models"]
 
-#: printed by ``--pretrained`` until checkpoints ship
-NO_CHECKPOINTS = "No pretrained checkpoints are shipped yet."
+
+def _pretrained_table(console: Any) -> None:
+    from rich.table import Table
+
+    from ..models.pretrained import list_pretrained
+
+    table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)")
+    for col in ("name", "task", "model", "classes", "features", "points", "held-out mIoU", "size"):
+        table.add_column(col, justify="right" if col in ("points", "held-out mIoU", "size") else "left")
+    for info in list_pretrained():
+        if not info.path.is_file():
+            table.add_row(info.name, info.task, "[red]missing from this installation[/red]", "", "", "", "", "")
+            continue
+        c = info.contract()
+        test = (c.get("metrics") or {}).get("test") or {}
+        miou = f"{100 * test['miou']:.2f} %" if isinstance(test.get("miou"), (int, float)) else "-"
+        table.add_row(info.name, info.task, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
+                      ",".join(c["features"]), str(c["points_per_sample"]), miou,
+                      f"{info.path.stat().st_size / 1024:.0f} KiB")
+    console.print(table)
 
 
 def models(
     points: Annotated[int, typer.Option(help="Input points per cloud at which to count the MACs (batch 1).")] = 300,
     pretrained: Annotated[bool, typer.Option("--pretrained", help="List the shipped pretrained checkpoints instead.")] = False,
+    card: Annotated[str | None, typer.Option("--card", help="Print the model card of a pretrained checkpoint.")] = None,
 ) -> None:
     """List the registered networks: description, parameters, MACs at --points, reference."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console(highlight=False)
+    if card is not None:
+        from ..models.pretrained import model_card
+
+        print(model_card(card), end="")
+        return
     if pretrained:
-        console.print(NO_CHECKPOINTS)
+        _pretrained_table(console)
         return
     if points < 1:
         raise ParameterError(f"--points must be >= 1, got {points}")

@@ -18,7 +18,7 @@ from ._base import PointDataset, build_features, sample_indices
 from ._source import Scene, SceneSource, as_source
 from .augment import Compose, Jitter, RandomDropout, RandomRotate, RandomScale
 from .blocks import RoomBlocks, block_edges
-from .catenary import CatenaryWindows, window_starts
+from .catenary import CatenaryWindows, adaptive_windows, window_starts
 from .s3dis import S3DISFolder
 from .splits import SPLITS, assert_disjoint, scenes_for_split, split_counts, split_for_seed
 
@@ -34,6 +34,7 @@ __all__ = [
     "build_features",
     "sample_indices",
     "block_edges",
+    "adaptive_windows",
     "window_starts",
     "Compose",
     "RandomRotate",

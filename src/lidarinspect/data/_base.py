@@ -14,6 +14,12 @@ Sample dict (torch tensors unless noted)::
     center   float64 (3,)     absolute coordinates of the local origin: xyz + center = absolute
     replaced bool             the item held fewer than N points, so some are repeated
     count    int              how many points the item holds (before sampling)
+    part     int              which of the item's samples this is (always 0 unless ``cover``)
+
+With ``cover=True`` (evaluation and segmentation) an item holding n > N points yields
+ceil(n / N) samples instead of one: a random permutation of its points, seeded by
+``(seed, epoch, item)``, cut into consecutive chunks of N (the last one topped up with other
+points of the item), so every point of every item is in some sample.
 """
 
 from __future__ import annotations
@@ -100,7 +106,7 @@ class PointDataset(Dataset):
     def __init__(
         self, source: Any, split: str, *, points: int, features: Any, augment: Any, seed: int,
         cache: bool, skip_unlabelled: bool, min_points: int, intensity_scale: float,
-        fill_missing: bool,
+        fill_missing: bool, cover: bool = False,
     ) -> None:
         owner = self.owner
         self.source = as_source(source)
@@ -120,9 +126,18 @@ class PointDataset(Dataset):
         self.fill_missing = bool(fill_missing)
         self.epoch = 0
         self._scenes: dict[int, Scene] = {}
+        self.cover = bool(cover)
         self._items: list[tuple[int, tuple]] = []
         for i in range(len(self.entries)):
             self._items.extend((i, p) for p in self._index(self._scene(i)))
+        # one entry per sample: (item, part); parts > 0 only with cover
+        self._samples: list[tuple[int, int]] = []
+        for item, (i, params) in enumerate(self._items):
+            parts = 1
+            if self.cover:
+                n = len(self._window(self._scene(i), params)[0])
+                parts = max(1, -(-n // self.points))
+            self._samples.extend((item, part) for part in range(parts))
         if not self.cache:
             self._scenes.clear()
 
@@ -159,7 +174,7 @@ class PointDataset(Dataset):
         self.epoch = check_int(self.owner, "epoch", epoch, 0)
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._samples)
 
     @property
     def scene_ids(self) -> list[str]:
@@ -170,12 +185,15 @@ class PointDataset(Dataset):
             raise TypeError(f"{self.owner} index must be an integer, got {type(i).__name__}")
         if not -len(self) <= i < len(self):
             raise IndexError(f"{self.owner} index {i} out of range ({len(self)} items)")
-        i = int(i) % len(self)
-        scene_i, params = self._items[i]
+        item, part = self._samples[int(i) % len(self)]
+        scene_i, params = self._items[item]
         scene = self._scene(scene_i)
         cand, center = self._window(scene, params)
-        rng = np.random.default_rng([self.seed, self.epoch, i])
-        sel, replaced = sample_indices(len(cand), self.points, rng)
+        rng = np.random.default_rng([self.seed, self.epoch, item])
+        if self.cover and len(cand) > self.points:
+            sel, replaced = self._cover_part(len(cand), part, rng), False
+        else:
+            sel, replaced = sample_indices(len(cand), self.points, rng)
         idx = cand[sel]
         xyz = scene.xyz[idx] - center
         feats = build_features(scene, idx, xyz, self.features, self.intensity_scale, self.fill_missing)
@@ -190,12 +208,22 @@ class PointDataset(Dataset):
             "center": torch.from_numpy(center + scene.offset),
             "replaced": replaced,
             "count": int(len(cand)),
+            "part": part,
             **self._extra(scene, params),
         }
+
+    def _cover_part(self, n: int, part: int, rng: np.random.Generator) -> np.ndarray:
+        """Chunk ``part`` of a seeded permutation of ``range(n)``, topped up to ``points``."""
+        perm = rng.permutation(n)
+        chunk = perm[part * self.points:(part + 1) * self.points]
+        if len(chunk) < self.points:  # the last chunk: add points of the other chunks
+            chunk = np.concatenate([chunk, perm[: self.points - len(chunk)]])
+        return chunk.astype(np.int64)
 
     def labelled(self, scene: Scene) -> np.ndarray:
         return scene.label != IGNORE
 
     def __repr__(self) -> str:
-        return (f"{type(self).__name__}(split={self.split!r}, scenes={len(self.entries)}, items={len(self)}, "
-                f"points={self.points}, features={self.features!r}, seed={self.seed})")
+        return (f"{type(self).__name__}(split={self.split!r}, scenes={len(self.entries)}, items={len(self._items)}, "
+                f"samples={len(self)}, points={self.points}, features={self.features!r}, seed={self.seed}, "
+                f"cover={self.cover})")

@@ -86,6 +86,7 @@ class RoomBlocks(PointDataset):
         skip_unlabelled: bool = True,
         intensity_scale: float = 1.0,
         fill_missing: bool = False,
+        cover: bool = False,
     ) -> None:
         for name, value in (("block_size", block_size), ("stride", stride)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
@@ -96,7 +97,7 @@ class RoomBlocks(PointDataset):
         super().__init__(
             manifest_or_folder, split, points=points, features=features, augment=augment,
             seed=seed, cache=cache, skip_unlabelled=skip_unlabelled, min_points=min_points,
-            intensity_scale=intensity_scale, fill_missing=fill_missing,
+            intensity_scale=intensity_scale, fill_missing=fill_missing, cover=cover,
         )
 
     def _prepare(self, scene: Scene) -> None:

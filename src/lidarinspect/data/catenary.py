@@ -4,8 +4,15 @@ A catenary cloud made with eq. 7 of seed 000 keeps, per point, the ``frame`` (sw
 it came from. A window is the frames ``[f0, f0 + frames_per_window)`` of one scene;
 window starts step by ``stride`` from the first frame, and a last window ending at the
 last frame is added, so every frame lies in some window. Each sample holds exactly
-``points`` points (300–1000 in seed 000 §5.2–5.3; default 512) recentred on the
-window's centroid.
+``points`` points (300–1000 in seed 000 §5.2–5.3; default 512), recentred in one of two ways
+(``recenter``):
+
+* ``'centroid'``: on the window's centroid (every axis), for clouds in any frame.
+* ``'travel'``: along the travel axis z only, on the window's mean z; x (across the track) and
+  y (up) stay the sensor-frame coordinates of eq. 7, so a sample still says how high above the
+  scanner and how far from the track centre a point is. Only meaningful for clouds made with
+  eq. 7 (x = r cos θ, y = r sin θ, z = d_i), which is what the simulator and the frame readers
+  produce.
 
 >>> ds = CatenaryWindows("sim_out/", "train", points=512, frames_per_window=8)  # doctest: +SKIP
 >>> s = ds[0]; s["points"].shape, s["labels"].shape                           # doctest: +SKIP
@@ -23,10 +30,31 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..core.errors import ParameterError
 from ._base import PointDataset, check_int
 from ._source import Scene
 
-__all__ = ["CatenaryWindows"]
+__all__ = ["CatenaryWindows", "RECENTER", "adaptive_windows", "window_starts"]
+
+#: the ways a window may be recentred (see the module docstring)
+RECENTER = ("centroid", "travel")
+
+
+def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[int, int]]:
+    """Non-overlapping ``[f0, f1)`` frame ranges covering every frame in ``frames`` (the sorted
+    frame of every point), cut greedily from the first frame: a window ends before the frame
+    that would take it past ``budget`` points or ``width`` frames (a single frame holding more
+    than ``budget`` points is a window of its own)."""
+    ids, counts = np.unique(frames, return_counts=True)
+    out: list[tuple[int, int]] = []
+    start, held = int(ids[0]), 0
+    for f, c in zip(ids.tolist(), counts.tolist(), strict=True):
+        if held and (held + c > budget or f - start >= width):
+            out.append((start, min(f, start + width)))
+            start, held = f, 0
+        held += c
+    out.append((start, min(int(ids[-1]) + 1, start + width)))
+    return out
 
 
 def window_starts(first: int, last: int, width: int, stride: int) -> np.ndarray:
@@ -61,6 +89,13 @@ class CatenaryWindows(PointDataset):
         skip_unlabelled: skip windows with no labelled point (every label 255).
         intensity_scale: factor applied to the intensity feature.
         fill_missing: a cloud without 'intensity' gets zeros instead of raising MissingField.
+        recenter: 'centroid' or 'travel' (see the module docstring).
+        adaptive: cut windows by point count too: each window ends before the frame that
+            would take it past ``points`` points, so dense stretches (masts, cantilevers) get
+            short windows and are not thinned by sampling; ``stride`` is then ignored (the
+            windows do not overlap).
+        cover: every point of every window is in some sample (see :mod:`._base`); for
+            evaluation and segmentation.
     """
 
     owner = "CatenaryWindows"
@@ -81,13 +116,20 @@ class CatenaryWindows(PointDataset):
         skip_unlabelled: bool = True,
         intensity_scale: float = 1.0,
         fill_missing: bool = False,
+        recenter: str = "centroid",
+        adaptive: bool = False,
+        cover: bool = False,
     ) -> None:
+        if recenter not in RECENTER:
+            raise ParameterError(f"{self.owner}: recenter must be one of {', '.join(RECENTER)}, got {recenter!r}")
+        self.recenter = recenter
+        self.adaptive = bool(adaptive)
         self.frames_per_window = check_int(self.owner, "frames_per_window", frames_per_window, 1)
         self.stride = self.frames_per_window if stride is None else check_int(self.owner, "stride", stride, 1)
         super().__init__(
             manifest_or_folder, split, points=points, features=features, augment=augment,
             seed=seed, cache=cache, skip_unlabelled=skip_unlabelled, min_points=min_points,
-            intensity_scale=intensity_scale, fill_missing=fill_missing,
+            intensity_scale=intensity_scale, fill_missing=fill_missing, cover=cover,
         )
 
     def _required(self) -> tuple[str, ...]:
@@ -101,24 +143,33 @@ class CatenaryWindows(PointDataset):
 
     def _index(self, scene: Scene) -> list[tuple]:
         frames = scene.extra["frames"]
-        starts = window_starts(int(frames[0]), int(frames[-1]), self.frames_per_window, self.stride)
+        if self.adaptive:
+            ranges = np.array(adaptive_windows(frames, self.frames_per_window, self.points), dtype=np.int64)
+            starts, ends = ranges[:, 0], ranges[:, 1]
+        else:
+            starts = window_starts(int(frames[0]), int(frames[-1]), self.frames_per_window, self.stride)
+            ends = starts + self.frames_per_window
         lo = np.searchsorted(frames, starts, "left")
-        hi = np.searchsorted(frames, starts + self.frames_per_window, "left")
+        hi = np.searchsorted(frames, ends, "left")
         labelled = np.concatenate([[0], np.cumsum(self.labelled(scene)[scene.extra["order"]])])
         keep = (hi - lo) >= self.min_points
         if self.skip_unlabelled:
             keep &= (labelled[hi] - labelled[lo]) > 0
-        return [(int(s), int(a), int(b)) for s, a, b in zip(starts[keep], lo[keep], hi[keep], strict=True)]
+        return [(int(s), int(e), int(a), int(b))
+                for s, e, a, b in zip(starts[keep], ends[keep], lo[keep], hi[keep], strict=True)]
 
     def _window(self, scene: Scene, params: tuple) -> tuple[np.ndarray, np.ndarray]:
-        _, lo, hi = params
+        _, _, lo, hi = params
         cand = scene.extra["order"][lo:hi]
-        return cand, scene.xyz[cand].mean(axis=0)
+        center = scene.xyz[cand].mean(axis=0)
+        if self.recenter == "travel":
+            # local + offset = absolute, so centre x, y at -offset: the sample keeps absolute x, y
+            center[:2] = -scene.offset[:2]
+        return cand, center
 
     def _extra(self, scene: Scene, params: tuple) -> dict[str, Any]:
-        f0 = params[0]
-        return {"frames": torch.tensor([f0, f0 + self.frames_per_window], dtype=torch.int64)}
+        return {"frames": torch.tensor([params[0], params[1]], dtype=torch.int64)}
 
     def windows(self) -> list[tuple[str, int, int]]:
-        """(scene id, f0, f1) of every item, in item order."""
-        return [(self.entries[s].id, p[0], p[0] + self.frames_per_window) for s, p in self._items]
+        """(scene id, f0, f1) of every item (window), in item order."""
+        return [(self.entries[s].id, p[0], p[1]) for s, p in self._items]

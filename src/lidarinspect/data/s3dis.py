@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, WriteError
 from ..core.pointcloud import PointCloud
-from ..io._atomic import atomic_path
 from ..io.manifest import Manifest, SceneEntry
 from ..io.s3dis import read_s3dis_room
 

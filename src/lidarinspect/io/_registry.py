@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import (
     LidarInspectError,
     NonFiniteError,
@@ -33,7 +34,6 @@ from ..core.errors import (
 )
 from ..core.pointcloud import PointCloud
 from ..core.schema import ClassSchema, get_schema
-from ._atomic import atomic_path
 from ._source import is_stream, peek, source_name
 
 __all__ = ["Format", "FORMATS", "read", "write", "read_chunks", "detect_format", "get_format"]

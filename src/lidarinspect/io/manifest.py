@@ -36,9 +36,9 @@ from numbers import Integral, Real
 from pathlib import Path
 from typing import Any
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, SchemaMismatch, WriteError
 from ..core.pointcloud import PointCloud
-from ._atomic import atomic_path
 
 __all__ = [
     "FORMAT",

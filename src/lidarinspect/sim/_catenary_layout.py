@@ -159,6 +159,8 @@ def build_wires(
             for key, val in zip(drop, (s_d[j], k, lat_d[j], bottom, top, top - bottom, eid), strict=True):
                 drop[key].append(float(val))
     for sec in sorted(contact_pts):
+        if sum(len(c) for c in contact_pts[sec]) < 2:  # a section that would start at the last support
+            continue
         eid = ids.new(f"contact wire, tension section {sec}")
         meshes.append(parts.wire_tube(np.concatenate(contact_pts[sec]), r_c, parts.CONTACT, eid))
         eid = ids.new(f"catenary (messenger) wire, tension section {sec}")

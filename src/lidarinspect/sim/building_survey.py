@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, WriteError
 from ..core.pointcloud import PointCloud
 from ..core.schema import S3DIS
-from ..io._atomic import atomic_path
 from ..io.las import write_las
 from .building import (
     BuildingDesign,

@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import CATENARY
-from ..io._atomic import atomic_path
 from ..io.frames import Frames, frames_to_cloud, write_frames
 from .catenary import CatenaryParams, CatenaryScene, generate_catenary
 from .sick_lms511 import SickLMS511, describe_odometry

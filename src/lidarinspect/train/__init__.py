@@ -14,9 +14,15 @@
 Imports data, models, core and io of lidarinspect (not sim, not cli).
 """
 
+from ..models.checkpoint import (
+    Checkpoint,
+    load_checkpoint,
+    load_state,
+    read_contract,
+    save_checkpoint,
+)
 from ._log import COLUMNS as LOG_COLUMNS
 from ._log import read_log
-from .checkpoint import Checkpoint, load_checkpoint, load_state, read_contract, save_checkpoint
 from .config import TrainConfig, load_config
 from .loop import TrainResult, fit, resolve_config
 from .metrics import ConfusionMatrix

@@ -133,23 +133,26 @@ def build_data(cfg: TrainConfig) -> DataBundle:
     if not source.split("train"):
         raise ParameterError(f"the dataset {cfg.data} has no 'train' scenes; check its splits (split_ratios)")
 
-    def make(split: str, augment: Any) -> PointDataset:
+    recenter = cfg.recenter if cfg.recenter != "auto" else ("travel" if source.kind == "catenary" else "centroid")
+
+    def make(split: str, augment: Any, cover: bool = False) -> PointDataset:
         common = {"points": cfg.points, "features": features, "augment": augment, "seed": cfg.seed,
-                  "cache": cfg.cache, "intensity_scale": cfg.intensity_scale}
+                  "cache": cfg.cache, "intensity_scale": cfg.intensity_scale, "cover": cover}
         if dataset == "windows":
             return CatenaryWindows(source, split, frames_per_window=cfg.frames_per_window,
-                                   stride=cfg.window_stride, **common)
+                                   stride=cfg.window_stride, recenter=recenter,
+                                   adaptive=cfg.adaptive_windows, **common)
         return RoomBlocks(source, split, block_size=cfg.block_size, stride=cfg.block_stride, **common)
 
     train = make("train", build_augment(cfg, axis))
     if len(train) == 0:
         raise ParameterError("the 'train' split yields no samples (every window/block unlabelled or too small)")
-    val = make(cfg.val_split, None) if source.split(cfg.val_split) else None
+    val = make(cfg.val_split, None, cover=True) if source.split(cfg.val_split) else None
     if val is not None and len(val) == 0:
         val = None
     if dataset == "windows":
-        norm = {"dataset": "CatenaryWindows", "recenter": "window centroid", "frames_per_window": cfg.frames_per_window,
-                "stride": cfg.window_stride or cfg.frames_per_window}
+        norm = {"dataset": "CatenaryWindows", "recenter": recenter, "frames_per_window": cfg.frames_per_window,
+                "stride": cfg.window_stride or cfg.frames_per_window, "adaptive": cfg.adaptive_windows}
     else:
         norm = {"dataset": "RoomBlocks", "recenter": "block centre in x, y; room floor (min z) in z",
                 "block_size": cfg.block_size, "stride": cfg.block_stride}
@@ -165,9 +168,10 @@ def build_data(cfg: TrainConfig) -> DataBundle:
     return DataBundle(source, source_kind, schema, dataset, features, train, val, norm, description)
 
 
-def inverse_frequency_weights(ds: PointDataset, num_classes: int) -> torch.Tensor:
-    """Class weights ``total / (K_present * count_c)`` from every labelled point of the split's
-    scenes (255 ignored); classes absent from the split get weight 0."""
+def inverse_frequency_weights(ds: PointDataset, num_classes: int, power: float = 1.0) -> torch.Tensor:
+    """Class weights ``(total / (K_present * count_c)) ** power`` from every labelled point of the
+    split's scenes (255 ignored); classes absent from the split get weight 0. ``power`` 0.5 is the
+    softer 'sqrt-inverse-frequency' (a class 100× rarer weighs 10× more, not 100×)."""
     counts = np.zeros(num_classes, dtype=np.int64)
     for i in range(len(ds.entries)):
         label = ds._scene(i).label  # the scene as the dataset loaded it
@@ -176,7 +180,7 @@ def inverse_frequency_weights(ds: PointDataset, num_classes: int) -> torch.Tenso
     if not present.any():
         raise ParameterError("class_weights 'inverse-frequency': the train split has no labelled points")
     weights = np.zeros(num_classes)
-    weights[present] = counts.sum() / (present.sum() * counts[present])
+    weights[present] = (counts.sum() / (present.sum() * counts[present])) ** float(power)
     return torch.tensor(weights, dtype=torch.float32)
 
 

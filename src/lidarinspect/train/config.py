@@ -39,7 +39,7 @@ from ..core.errors import ParameterError, ReadError
 __all__ = ["TrainConfig", "load_config", "AUGMENT_NAMES", "SCHEDULERS", "CLASS_WEIGHTS"]
 
 SCHEDULERS = ("cosine", "step", "none")
-CLASS_WEIGHTS = ("none", "inverse-frequency")
+CLASS_WEIGHTS = ("none", "inverse-frequency", "sqrt-inverse-frequency")
 DATA_KINDS = ("auto", "manifest", "s3dis", "folder")
 DATASETS = ("auto", "windows", "blocks")
 DEVICES = ("auto", "cpu", "cuda")
@@ -58,6 +58,11 @@ class TrainConfig:
     data, blocks for buildings / S3DIS). ``features`` None = the dataset's default.
     ``val_split`` names the split used for validation (S3DIS has none unless ``val_area``
     is set, so 'test' there means validating on the test area, the usual protocol).
+    ``recenter`` (windows only): 'travel' keeps the sensor-frame x, y of eq. 7 and centres z;
+    'centroid' centres every axis; 'auto' is 'travel' for simulated catenary manifests (made
+    with eq. 7) and 'centroid' for anything else. ``adaptive_windows`` also ends a window
+    before it would hold more than ``points`` points (dense masts get short windows).
+    Validation covers every point of every window or block (``cover``), as evaluation does.
     """
 
     data: str = ""
@@ -72,6 +77,8 @@ class TrainConfig:
     intensity_scale: float = 1.0
     frames_per_window: int = 8
     window_stride: int | None = None
+    recenter: str = "auto"
+    adaptive_windows: bool = False
     block_size: float = 1.0
     block_stride: float = 0.5
     test_area: int | None = 5
@@ -115,6 +122,7 @@ class TrainConfig:
         _choice("device", self.device, DEVICES)
         _choice("val_split", self.val_split, ("val", "test"))
         _choice("rotate_axis", self.rotate_axis, ("auto", "x", "y", "z"))
+        _choice("recenter", self.recenter, ("auto", "centroid", "travel"))
         for name, minimum in (("points", 1), ("frames_per_window", 1), ("batch_size", 1), ("epochs", 1),
                               ("step_size", 1), ("seed", 0), ("num_workers", 0), ("window_stride", 1),
                               ("patience", 1), ("max_batches_per_epoch", 1), ("max_val_batches", 1)):

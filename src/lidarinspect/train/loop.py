@@ -35,9 +35,15 @@ from torch import nn
 from ..core.errors import ParameterError, WriteError
 from ..core.schema import IGNORE
 from ..models import create_model
+from ..models.checkpoint import (
+    load_checkpoint,
+    load_state,
+    read_contract,
+    save_checkpoint,
+    save_state,
+)
 from ._data import DataBundle, build_data, inverse_frequency_weights, make_loader
 from ._log import CSVLog, EpochProgress
-from .checkpoint import load_checkpoint, load_state, read_contract, save_checkpoint, save_state
 from .config import TrainConfig, load_config
 from .metrics import ConfusionMatrix
 
@@ -218,7 +224,8 @@ def fit(config: TrainConfig | dict, resume: str | Path | None = None, on_epoch_e
     model.to(device)
     optimizer = make_optimizer(model, cfg)
     scheduler = make_scheduler(optimizer, cfg)
-    weights = inverse_frequency_weights(data.train, len(data.schema)) if cfg.class_weights == "inverse-frequency" else None
+    power = {"inverse-frequency": 1.0, "sqrt-inverse-frequency": 0.5}.get(cfg.class_weights)
+    weights = inverse_frequency_weights(data.train, len(data.schema), power) if power is not None else None
     loss_fn = make_loss(None if weights is None else weights.to(device))
     start, best, best_epoch, bad = 1, math.nan, None, 0
     if resume is not None:

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import MissingDependency, ParameterError, ReadError
-from ..io._atomic import atomic_path
 
 __all__ = ["plot_confusion", "plot_training_curves", "read_curves", "CURVE_COLUMNS"]
 

@@ -25,9 +25,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, SchemaMismatch
 from ..core.schema import ClassSchema, get_schema
-from ..io._atomic import atomic_path
 
 __all__ = [
     "write_json",

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
-from ..io._atomic import atomic_path
 
 __all__ = ["render_png"]
 

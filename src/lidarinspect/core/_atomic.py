@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..core.errors import LidarInspectError, WriteError
+from .errors import LidarInspectError, WriteError
 
 __all__ = ["atomic_path"]
 

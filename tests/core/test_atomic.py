@@ -9,7 +9,7 @@ import pytest
 
 from lidarinspect import io
 from lidarinspect.core import PointCloud, WriteError
-from lidarinspect.io._atomic import atomic_path
+from lidarinspect.core._atomic import atomic_path
 
 
 def test_exception_inside_leaves_dest_untouched(tmp_path):

@@ -11,8 +11,8 @@ from lidarinspect import __version__
 from lidarinspect.core.errors import ParameterError, ReadError, SchemaMismatch
 from lidarinspect.core.schema import CATENARY, ClassInfo, ClassSchema
 from lidarinspect.models import create_model
+from lidarinspect.models.checkpoint import save_state, state_path
 from lidarinspect.train import load_checkpoint, load_state, read_contract, save_checkpoint
-from lidarinspect.train.checkpoint import save_state, state_path
 
 
 def _contract(model, features=("xyz",)):

@@ -8,7 +8,7 @@ byte is caught. The contract says what the weights expect and where they came fr
     {"format": "lidarinspect-checkpoint", "version": 1,
      "model": {"name": "robotnet", "kwargs": {"num_classes": 8, "in_channels": 3, "k": 16}},
      "schema": {...ClassSchema.to_dict()...}, "features": ["xyz"],
-     "normalization": {"dataset": "CatenaryWindows", "recenter": "window centroid", ...},
+     "normalization": {"dataset": "CatenaryWindows", "recenter": "travel", ...},
      "points_per_sample": 512,
      "data": {"path": ..., "source": "manifest", "kind": "catenary", "scenes": {"train": [...], ...}},
      "metrics": {"epoch": 7, "best_epoch": 7, "best_val_miou": 0.61, "per_class_iou": {...}, ...},
@@ -36,9 +36,9 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, SchemaMismatch
 from ..core.schema import ClassSchema, get_schema
-from ..io._atomic import atomic_path
 
 __all__ = ["FORMAT", "VERSION", "Checkpoint", "save_checkpoint", "load_checkpoint", "read_contract",
            "state_path", "save_state", "load_state", "versions"]
@@ -122,7 +122,7 @@ class Checkpoint:
 
     def build_model(self, device: str | torch.device = "cpu") -> torch.nn.Module:
         """The network with these weights, in eval mode."""
-        from ..models import create_model
+        from .registry import create_model
 
         model = create_model(self.model_name, **self.model_kwargs)
         try:

@@ -1,0 +1,104 @@
+"""Evaluate a trained checkpoint on held-out scenes and ship it as a pretrained model with a card.
+
+Writes ``src/lidarinspect/models/pretrained/NAME.safetensors`` (the checkpoint, its contract
+extended with ``metrics.test`` and ``pretrained``) and ``NAME.md`` (the model card).
+
+    python scripts/ship_pretrained.py runs/robotnet/best.safetensors data/catenary \\
+        --name robotnet-catenary --seconds 1500 --command "scripts/train_default_models.sh"
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from lidarinspect.cli.evaluate_cmd import dataset_from_contract
+from lidarinspect.core.schema import ClassSchema
+from lidarinspect.models import load_checkpoint, save_checkpoint
+from lidarinspect.models.complexity import count_parameters
+from lidarinspect.models.pretrained import PRETRAINED_DIR, pretrained_info
+from lidarinspect.train.evaluate import evaluate_model
+from lidarinspect.train.report import report_markdown
+
+
+def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
+                  eval_seconds: float, command: str) -> str:
+    cfg = contract.get("config") or {}
+    data = contract.get("data") or {}
+    scenes = data.get("scenes") or {}
+    info = pretrained_info(name)
+    schema = ClassSchema.from_dict(contract["schema"])
+    norm = contract["normalization"]
+    lines = [
+        f"# Model card: `{name}`", "",
+        f"**Task.** {info.task}. Default model for the `{info.default_for}` schema.", "",
+        "## Model",
+        f"- Network: `{contract['model']['name']}` {json.dumps(contract['model']['kwargs'])}, {params:,} parameters.",
+        f"- Classes ({len(schema)}): {', '.join(f'{c.id} {c.name}' for c in schema.classes)}; 255 = unlabelled.",
+        f"- Input: {contract['points_per_sample']} points per sample, features {contract['features']}.",
+        f"- Normalisation: {json.dumps(norm)}.",
+        "", "## Training data (simulated; no real data ships or is downloaded)",
+        f"- Source: {data.get('kind')} manifest made by `lidarinspect simulate` ({data.get('dataset')} samples).",
+    ]
+    for split in ("train", "val", "test"):
+        ids = scenes.get(split) or []
+        lines.append(f"- {split}: {len(ids)} scenes: {', '.join(ids) if ids else '–'}")
+    lines += [
+        "- The test scenes' seeds were never trained or validated on.",
+        "", "## Training budget",
+        f"- Epochs: {contract.get('epoch')} of {cfg.get('epochs')} (best validation epoch kept), batch {cfg.get('batch_size')}, "
+        f"Adam lr {cfg.get('lr')} ({cfg.get('scheduler')}), class weights {cfg.get('class_weights')}, "
+        f"augmentation {cfg.get('augment') or 'none'}, seed {cfg.get('seed')}.",
+        f"- Wall time: {seconds / 60:.1f} min of training on this machine's 2 CPU cores "
+        f"({torch.__version__}, {torch.get_num_threads()} threads); evaluation {eval_seconds:.0f} s.",
+        f"- Reproduce: `{command}`.",
+        "", "## Held-out test metrics (every point of every test scene scored)", "",
+        report_markdown(test, f"{name} on the held-out test scenes").strip(), "",
+        "## Limits",
+        "- Trained on simulated scenes only; real scans differ (materials, noise, clutter) and may need fine-tuning "
+        "(`lidarinspect train --model ... --data YOUR_LABELLED_LAS/`).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("data", type=Path, help="dataset folder whose 'test' split holds the held-out scenes")
+    ap.add_argument("--name", required=True)
+    ap.add_argument("--seconds", type=float, required=True, help="training wall time")
+    ap.add_argument("--command", default="scripts/train_default_models.sh")
+    ap.add_argument("--batch-size", type=int, default=32)
+    args = ap.parse_args()
+    pretrained_info(args.name)  # a known name
+    ckpt = load_checkpoint(args.checkpoint)
+    model = ckpt.build_model()
+    dataset = dataset_from_contract(args.data, "test", ckpt.contract)
+    t0 = time.perf_counter()
+    test = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema)
+    eval_seconds = time.perf_counter() - t0
+    contract = dict(ckpt.contract)
+    for key in ("format", "version", "versions"):
+        contract.pop(key, None)
+    keep = {k: test[k] for k in ("overall_accuracy", "mean_accuracy", "mean_precision", "miou", "per_class",
+                                 "points_scored")}
+    contract["metrics"] = {**(contract.get("metrics") or {}), "test": keep}
+    contract["pretrained"] = {"name": args.name, "train_seconds": round(args.seconds, 1),
+                              "command": args.command}
+    PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
+    out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
+    card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds, args.command)
+    tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
+    tmp.write_text(card, encoding="utf-8")
+    tmp.replace(PRETRAINED_DIR / f"{args.name}.md")
+    print(card)
+    print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB) and {args.name}.md")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Reproduce the pretrained checkpoints shipped in src/lidarinspect/models/pretrained/:
+#   robotnet-catenary  (overhead catenary, 8 classes; seed 000)
+#   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
+# Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
+# evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
+# About an hour on 2 cores. Work files go to ${WORK:-runs/default_models}.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+LI=.venv/bin/lidarinspect
+PY=.venv/bin/python
+WORK=${WORK:-runs/default_models}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
+mkdir -p "$WORK"
+
+# -- robotnet-catenary: 12 x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test --------------------
+CAT="$WORK/catenary"
+$LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CAT" > "$WORK/sim_catenary.log"
+$LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$CAT" >> "$WORK/sim_catenary.log"
+$LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CAT" >> "$WORK/sim_catenary.log"
+t0=$(date +%s)
+$LI train --data "$CAT" --model robotnet --points 512 --frames-per-window 150 --adaptive-windows \
+    --batch-size 16 --epochs 20 --lr 0.003 --class-weights sqrt-inverse-frequency \
+    --out "$WORK/robotnet-catenary" --no-progress
+t1=$(date +%s)
+$PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
+    --name robotnet-catenary --seconds $((t1 - t0)) --command "scripts/train_default_models.sh"
+
+# -- robotnet-building: 12 buildings x 3 rooms train (8 finished, 4 at stage 0.6), 1 val, 2 test --
+BLD="$WORK/building"
+SIM_B=(simulate building --rooms 3 --tilt 20)
+$LI "${SIM_B[@]}" --seed 500 --scenes 8 --stage 1 --split train -o "$BLD" > "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --seed 520 --scenes 4 --stage 0.6 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --seed 600 --scenes 1 --stage 1 --split val -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --seed 700 --scenes 2 --stage 1 --split test -o "$BLD" >> "$WORK/sim_building.log"
+t0=$(date +%s)
+$LI train --data "$BLD" --model robotnet --points 2048 --block-size 2 --block-stride 2 \
+    --features xyz --features intensity --features room_xyz --intensity-scale 0.01 \
+    --batch-size 8 --epochs 12 --lr 0.003 --out "$WORK/robotnet-building" --no-progress
+t1=$(date +%s)
+$PY scripts/ship_pretrained.py "$WORK/robotnet-building/best.safetensors" "$BLD" \
+    --name robotnet-building --seconds $((t1 - t0)) --command "scripts/train_default_models.sh"
+$LI models --pretrained
