@@ -1,6 +1,7 @@
 """Seed 000 Table 1 on simulated data: every model, one split, one budget, one seed.
 
     python benchmarks/table1.py --data data/table1 [--scenes 20 --km 0.5] [--epochs 15]
+        [--fixed-windows] [--class-weights sqrt-inverse-frequency]
         [--models robotnet,pointnet,pointnet2_ssg,pointnet2_msg,lin_knn] [--out runs/table1]
 
 If ``--data`` holds no manifest yet, ``--scenes`` catenary surveys of ``--km`` each are
@@ -18,6 +19,8 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+
+import torch
 
 from lidarinspect.cli.evaluate_cmd import dataset_from_contract
 from lidarinspect.io.manifest import read_manifest
@@ -55,7 +58,10 @@ def main() -> None:
     p.add_argument("--models", default=MODELS)
     p.add_argument("--epochs", type=int, default=15)
     p.add_argument("--points", type=int, default=512)
-    p.add_argument("--frames-per-window", type=int, default=100)
+    p.add_argument("--frames-per-window", type=int, default=150)
+    p.add_argument("--fixed-windows", action="store_true", help="windows of exactly --frames-per-window frames "
+                   "(default: adaptive, each window ends before it holds more than --points points)")
+    p.add_argument("--class-weights", default="sqrt-inverse-frequency")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--seed", type=int, default=0)
@@ -70,7 +76,7 @@ def main() -> None:
     for name in args.models.split(","):
         cfg = TrainConfig(
             data=str(args.data), model=name, points=args.points, frames_per_window=args.frames_per_window,
-            batch_size=args.batch_size, epochs=args.epochs, lr=args.lr, seed=args.seed,
+            adaptive_windows=not args.fixed_windows, class_weights=args.class_weights, batch_size=args.batch_size, epochs=args.epochs, lr=args.lr, seed=args.seed,
             max_batches_per_epoch=args.max_batches_per_epoch, out=str(args.out / name), progress=False,
         )
         t0 = time.perf_counter()
@@ -93,8 +99,11 @@ def main() -> None:
         macs = count_macs(net, points=300)
         print(f"{name:<15}{count_parameters(net):>12,}{macs / 1e6:>11.1f}M{100 * rep['mean_accuracy']:>8.2f}"
               f"{100 * rep['miou']:>8.2f}{100 * rep['overall_accuracy']:>8.2f}{budget[name][0]:>8}{budget[name][1] / 60:>11.1f}")
-    print(f"budget: {args.epochs} epochs, {args.points} points x {args.frames_per_window} frames per window, "
-          f"batch {args.batch_size}, lr {args.lr}, seed {args.seed}, same split for every model")
+    windows = "fixed" if args.fixed_windows else "adaptive"
+    print(f"budget: {args.epochs} epochs, {args.points} points per sample, {windows} windows of at most "
+          f"{args.frames_per_window} frames, batch {args.batch_size}, lr {args.lr} (cosine), class weights "
+          f"{args.class_weights}, seed {args.seed}, same split and test scenes for every model; "
+          f"torch threads {torch.get_num_threads()}")
 
 
 if __name__ == "__main__":

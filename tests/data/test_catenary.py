@@ -97,16 +97,18 @@ def test_recentred_on_window_centroid(catenary_dir, clouds):
 def test_recentred_along_travel_only_keeps_sensor_x_y(catenary_dir, clouds):
     ds = CatenaryWindows(catenary_dir, "val", points=50, frames_per_window=5, recenter="travel")
     cloud = clouds["cat-3"]
+    off = cloud.offset
     for i in range(len(ds)):
         s = ds[i]
         f0, f1 = s["frames"].tolist()
         window = (cloud.fields["frame"] >= f0) & (cloud.fields["frame"] < f1)
-        center = s["center"].numpy()
-        assert np.allclose(center, [0.0, 0.0, cloud.points[window, 2].mean()], atol=1e-6)
+        center = s["center"].numpy()  # absolute: the offset in x, y, the window's mean z
+        assert np.allclose(center, [off[0], off[1], cloud.points[window, 2].mean()], atol=1e-6)
         pts = s["points"][:, :3].numpy().astype(np.float64)
-        absolute = cloud.points[s["index"].numpy()]
-        assert np.allclose(pts[:, :2], absolute[:, :2], rtol=1e-6)  # x, y as stored (absolute)
-        assert np.allclose(pts[:, 2] + center[2], absolute[:, 2], atol=1e-5)
+        local = cloud.xyz[s["index"].numpy()]
+        assert np.allclose(pts[:, :2], local[:, :2], atol=1e-6)  # x, y: local (sensor frame)
+        assert np.allclose(pts + center, cloud.points[s["index"].numpy()], atol=1e-5)
+        assert np.abs(pts).max() < 10.0  # small numbers for float32 whatever the offset
     with pytest.raises(ParameterError, match="recenter"):
         CatenaryWindows(catenary_dir, "val", recenter="mean")
 

@@ -33,6 +33,7 @@ from torch.utils.data import Dataset
 
 from ..core.errors import MissingField, ParameterError
 from ..core.schema import IGNORE
+from ..preprocess.tiling import cover_chunk
 from ._source import Scene, as_source, load_scene
 
 __all__ = ["PointDataset", "sample_indices", "build_features", "feature_fields"]
@@ -214,11 +215,7 @@ class PointDataset(Dataset):
 
     def _cover_part(self, n: int, part: int, rng: np.random.Generator) -> np.ndarray:
         """Chunk ``part`` of a seeded permutation of ``range(n)``, topped up to ``points``."""
-        perm = rng.permutation(n)
-        chunk = perm[part * self.points:(part + 1) * self.points]
-        if len(chunk) < self.points:  # the last chunk: add points of the other chunks
-            chunk = np.concatenate([chunk, perm[: self.points - len(chunk)]])
-        return chunk.astype(np.int64)
+        return cover_chunk(n, self.points, part, rng)
 
     def labelled(self, scene: Scene) -> np.ndarray:
         return scene.label != IGNORE

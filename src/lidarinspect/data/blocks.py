@@ -27,28 +27,11 @@ import numpy as np
 import torch
 
 from ..core.errors import ParameterError
+from ..preprocess.tiling import block_edges
 from ._base import PointDataset, check_int
 from ._source import Scene
 
 __all__ = ["RoomBlocks", "block_edges"]
-
-
-def block_edges(lo: float, hi: float, size: float, stride: float) -> tuple[np.ndarray, np.ndarray]:
-    """(starts, ends) of the blocks along one axis covering ``[lo, hi]``.
-
-    With ``stride <= size`` consecutive blocks touch or overlap exactly (no gap from
-    rounding); the last block ends at ``hi``.
-    """
-    if hi - lo <= size:
-        return np.array([lo]), np.array([max(hi, lo + size)])
-    n = math.ceil((hi - lo - size) / stride - 1e-9)
-    starts = lo + np.arange(n + 1) * stride
-    starts[-1] = hi - size
-    ends = starts + size
-    if stride <= size:
-        ends[:-1] = np.maximum(ends[:-1], starts[1:])
-    ends[-1] = hi
-    return starts, ends
 
 
 class RoomBlocks(PointDataset):

@@ -9,10 +9,11 @@ last frame is added, so every frame lies in some window. Each sample holds exact
 
 * ``'centroid'``: on the window's centroid (every axis), for clouds in any frame.
 * ``'travel'``: along the travel axis z only, on the window's mean z; x (across the track) and
-  y (up) stay the sensor-frame coordinates of eq. 7, so a sample still says how high above the
-  scanner and how far from the track centre a point is. Only meaningful for clouds made with
-  eq. 7 (x = r cos θ, y = r sin θ, z = d_i), which is what the simulator and the frame readers
-  produce.
+  y (up) stay the cloud's local coordinates (relative to its offset), which for a cloud made
+  with eq. 7 (x = r cos θ, y = r sin θ, z = d_i, offset 0: what the simulator and the frame
+  readers produce) are the sensor frame, so a sample still says how high above the scanner and
+  how far from the track centre a point is. Moving a survey by changing its offset changes
+  nothing; a cloud whose local origin is not the scanner needs ``'centroid'``.
 
 >>> ds = CatenaryWindows("sim_out/", "train", points=512, frames_per_window=8)  # doctest: +SKIP
 >>> s = ds[0]; s["points"].shape, s["labels"].shape                           # doctest: +SKIP
@@ -31,6 +32,7 @@ import numpy as np
 import torch
 
 from ..core.errors import ParameterError
+from ..preprocess.tiling import adaptive_windows, window_starts
 from ._base import PointDataset, check_int
 from ._source import Scene
 
@@ -38,34 +40,6 @@ __all__ = ["CatenaryWindows", "RECENTER", "adaptive_windows", "window_starts"]
 
 #: the ways a window may be recentred (see the module docstring)
 RECENTER = ("centroid", "travel")
-
-
-def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[int, int]]:
-    """Non-overlapping ``[f0, f1)`` frame ranges covering every frame in ``frames`` (the sorted
-    frame of every point), cut greedily from the first frame: a window ends before the frame
-    that would take it past ``budget`` points or ``width`` frames (a single frame holding more
-    than ``budget`` points is a window of its own)."""
-    ids, counts = np.unique(frames, return_counts=True)
-    out: list[tuple[int, int]] = []
-    start, held = int(ids[0]), 0
-    for f, c in zip(ids.tolist(), counts.tolist(), strict=True):
-        if held and (held + c > budget or f - start >= width):
-            out.append((start, min(f, start + width)))
-            start, held = f, 0
-        held += c
-    out.append((start, min(int(ids[-1]) + 1, start + width)))
-    return out
-
-
-def window_starts(first: int, last: int, width: int, stride: int) -> np.ndarray:
-    """Integer starts ``first, first + stride, ...`` plus ``last - width + 1`` so that
-    ``[s, s + width)`` windows cover ``first..last``."""
-    if last - first + 1 <= width:
-        return np.array([first], dtype=np.int64)
-    starts = np.arange(first, last - width + 2, stride, dtype=np.int64)
-    if starts[-1] + width <= last:
-        starts = np.append(starts, last - width + 1)
-    return starts
 
 
 class CatenaryWindows(PointDataset):
@@ -163,8 +137,7 @@ class CatenaryWindows(PointDataset):
         cand = scene.extra["order"][lo:hi]
         center = scene.xyz[cand].mean(axis=0)
         if self.recenter == "travel":
-            # local + offset = absolute, so centre x, y at -offset: the sample keeps absolute x, y
-            center[:2] = -scene.offset[:2]
+            center[:2] = 0.0  # the sample keeps the local (sensor-frame) x, y
         return cand, center
 
     def _extra(self, scene: Scene, params: tuple) -> dict[str, Any]:
