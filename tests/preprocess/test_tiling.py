@@ -24,3 +24,17 @@ def test_block_edges_cover_the_range_without_gaps():
     starts, ends = block_edges(0.0, 5.3, 2.0, 2.0)
     assert starts[0] == 0.0 and ends[-1] == 5.3
     assert np.all(ends[:-1] >= starts[1:])
+
+
+def test_adaptive_windows_do_not_depend_on_where_a_tile_starts():
+    from lidarinspect.preprocess.tiling import adaptive_windows
+
+    rng = np.random.default_rng(5)
+    counts = rng.integers(0, 40, 500)
+    frames = np.repeat(np.arange(500), counts)
+    full = adaptive_windows(frames, 20, 100)
+    for a, b in full:
+        assert a // 20 == (b - 1) // 20  # inside one aligned block
+    for tile_start in (0, 60, 240):
+        part = adaptive_windows(frames[(frames >= tile_start) & (frames < tile_start + 200)], 20, 100)
+        assert part == [w for w in full if tile_start <= w[0] < tile_start + 200]

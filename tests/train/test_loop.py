@@ -11,6 +11,7 @@ import torch
 from lidarinspect import io
 from lidarinspect.core import PointCloud
 from lidarinspect.core.errors import ParameterError, SchemaMismatch
+from lidarinspect.core.metrics import ConfusionMatrix
 from lidarinspect.io.manifest import SceneEntry, update_manifest
 from lidarinspect.models import create_model
 from lidarinspect.sim.survey import simulate_catenary_survey, write_catenary_survey
@@ -18,7 +19,6 @@ from lidarinspect.train import LOG_COLUMNS, TrainConfig, fit, load_checkpoint, r
 from lidarinspect.train import loop as loop_mod
 from lidarinspect.train._data import build_data, inverse_frequency_weights, make_loader
 from lidarinspect.train.loop import make_loss, train_step
-from lidarinspect.train.metrics import ConfusionMatrix
 
 
 @pytest.fixture(scope="module")

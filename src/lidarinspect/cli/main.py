@@ -26,6 +26,7 @@ app = typer.Typer(
 def _register_subcommands() -> None:
     from .evaluate_cmd import evaluate
     from .models_cmd import models
+    from .segment_cmd import segment
     from .simulate import app as simulate_app
     from .train_cmd import train
 
@@ -33,6 +34,7 @@ def _register_subcommands() -> None:
     app.command(name="models")(models)
     app.command(name="train")(train)
     app.command(name="evaluate")(evaluate)
+    app.command(name="segment")(segment)
 
 
 _Topic = Annotated[str | None, typer.Option("--topic", help="Bag topic (PointCloud2 or LaserScan).")]

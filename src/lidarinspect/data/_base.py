@@ -31,14 +31,15 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ..core.errors import MissingField, ParameterError
+from ..core.errors import ParameterError
 from ..core.schema import IGNORE
+from ..preprocess.features import BUILTIN_WIDTHS, model_features
 from ..preprocess.tiling import cover_chunk
 from ._source import Scene, as_source, load_scene
 
 __all__ = ["PointDataset", "sample_indices", "build_features", "feature_fields"]
 
-_BUILTIN = {"xyz": 3, "rgb": 3, "intensity": 1, "room_xyz": 3}
+_BUILTIN = BUILTIN_WIDTHS
 
 
 def check_int(owner: str, name: str, value: Any, minimum: int) -> int:
@@ -71,31 +72,11 @@ def build_features(
     scene: Scene, idx: np.ndarray, xyz: np.ndarray, names: tuple[str, ...],
     intensity_scale: float = 1.0, fill_missing: bool = False,
 ) -> np.ndarray:
-    """The (m, C) float32 feature matrix for points ``idx`` of ``scene`` (``xyz`` already centred).
-
-    rgb is scaled to [0, 1] (÷255 for uint8, ÷65535 for uint16); ``room_xyz`` is
-    (xyz - scene min) / scene extent in [0, 1]; intensity is multiplied by ``intensity_scale``;
-    any other name is that cloud field as float32 (all its k columns).
-    """
-    cols = []
-    for name in names:
-        if name == "xyz":
-            cols.append(xyz.astype(np.float32, copy=False))
-        elif name == "room_xyz":
-            extent = np.where(scene.hi > scene.lo, scene.hi - scene.lo, 1.0)
-            cols.append(((scene.xyz[idx] - scene.lo) / extent).astype(np.float32))
-        elif name not in scene.fields:
-            if not fill_missing or name not in _BUILTIN:
-                raise MissingField(f"scene '{scene.id}' has no field '{name}'; drop it from features")
-            cols.append(np.zeros((len(idx), _BUILTIN[name]), np.float32))
-        else:
-            arr = scene.fields[name][idx]
-            if name == "rgb":
-                cols.append(arr.astype(np.float32) / (255.0 if arr.dtype == np.uint8 else 65535.0))
-            else:
-                arr = arr.astype(np.float32).reshape(len(idx), -1)
-                cols.append(arr * np.float32(intensity_scale) if name == "intensity" else arr)
-    return np.concatenate(cols, axis=1)
+    """The (m, C) float32 feature matrix for points ``idx`` of ``scene`` (``xyz`` already centred);
+    see :func:`lidarinspect.preprocess.features.model_features`."""
+    fields = {n: scene.fields[n][idx] for n in names if n in scene.fields}
+    return model_features(names, xyz, fields, local=scene.xyz[idx], lo=scene.lo, hi=scene.hi,
+                          intensity_scale=intensity_scale, fill_missing=fill_missing, where=f"scene '{scene.id}'")
 
 
 class PointDataset(Dataset):

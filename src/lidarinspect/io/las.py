@@ -20,18 +20,22 @@ schema name is kept in a ``lidarinspect`` VLR; the CRS is written as a WKT VLR.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, WriteError
 from ..core.pointcloud import PointCloud, auto_offset
 from ..core.schema import get_schema
 from ._source import is_stream, open_binary, source_name
 
-__all__ = ["read_las", "iter_las", "write_las", "write_laz", "DEFAULT_SCALE"]
+__all__ = ["read_las", "iter_las", "write_las", "write_laz", "LasChunkWriter", "DEFAULT_SCALE"]
 
 DEFAULT_SCALE = 0.001
 _VLR_USER = "lidarinspect"
@@ -284,15 +288,44 @@ def _intensity(values: np.ndarray) -> tuple[np.ndarray, bool]:
     return np.clip(np.round(scaled), 0, 65535).astype(np.uint16), True
 
 
-def _build(cloud: PointCloud, scale: float | list[float] | None) -> tuple[Any, Any]:
-    laspy = _laspy()
+def _classification(cloud: PointCloud) -> np.ndarray | None:
     label = cloud.fields.get("label")
     classification = cloud.fields.get("classification")
     if label is not None and cloud.schema is not None:
         classification = cloud.schema.to_asprs(label)
     elif label is not None and classification is None:
         classification = label
-    codes_max = int(classification.max()) if classification is not None and len(classification) else 0
+    return classification
+
+
+def _extras(cloud: PointCloud, std: set[str]) -> list[tuple[str, np.ndarray, str]]:
+    """The extra-bytes dimensions of ``cloud``: (name, values, description)."""
+    extras: list[tuple[str, np.ndarray, str]] = []
+    for key, arr in cloud.fields.items():
+        if key in ("rgb", "classification", "intensity", "timestamp"):
+            continue
+        dim = {"timestamp": "gps_time"}.get(key, key)
+        if dim in std and arr.ndim == 1:
+            continue
+        if arr.ndim == 2:
+            for i in range(arr.shape[1]):
+                extras.append((f"{key}_{i}", arr[:, i], f"{_GROUP_TAG}{key} {i}"))
+        else:
+            extras.append((key, arr, "lidarinspect bool" if arr.dtype == bool else ""))
+    if "timestamp" in cloud.fields and "gps_time" not in std:
+        extras.append(("timestamp", cloud.fields["timestamp"], ""))
+    if "intensity" in cloud.fields and _intensity(cloud.fields["intensity"])[1]:
+        extras.append(("intensity_float", cloud.fields["intensity"].astype(np.float32), ""))
+    return extras
+
+
+def _header(cloud: PointCloud, scale: float | list[float] | None, codes_max: int | None = None) -> Any:
+    """The LAS header for ``cloud`` and later chunks like it; ``codes_max``: the largest
+    classification code any chunk will hold (default: this cloud's)."""
+    laspy = _laspy()
+    if codes_max is None:
+        classification = _classification(cloud)
+        codes_max = int(classification.max()) if classification is not None and len(classification) else 0
     fmt, version = _choose_format(cloud, codes_max)
     header = laspy.LasHeader(point_format=fmt, version=version)
     las_meta = cloud.metadata.get("las", {}) if isinstance(cloud.metadata.get("las"), dict) else {}
@@ -314,25 +347,7 @@ def _build(cloud: PointCloud, scale: float | list[float] | None) -> tuple[Any, A
     header.scales = scales
     header.offsets = offsets
     std = set(header.point_format.dimension_names)
-    extras: list[tuple[str, np.ndarray, str]] = []
-    for key, arr in cloud.fields.items():
-        if key in ("rgb", "classification", "intensity", "timestamp"):
-            continue
-        dim = {"timestamp": "gps_time"}.get(key, key)
-        if dim in std and arr.ndim == 1:
-            continue
-        if arr.ndim == 2:
-            for i in range(arr.shape[1]):
-                extras.append((f"{key}_{i}", arr[:, i], f"{_GROUP_TAG}{key} {i}"))
-        else:
-            extras.append((key, arr, "lidarinspect bool" if arr.dtype == bool else ""))
-    if "timestamp" in cloud.fields and "gps_time" not in std:
-        extras.append(("timestamp", cloud.fields["timestamp"], ""))
-    inten = None
-    if "intensity" in cloud.fields:
-        inten, need_float = _intensity(cloud.fields["intensity"])
-        if need_float:
-            extras.append(("intensity_float", cloud.fields["intensity"].astype(np.float32), ""))
+    extras = _extras(cloud, std)
     for key, _arr, _d in extras:
         if len(key) > 32:
             raise WriteError(f"field name '{key}' is longer than the 32 characters LAS extra bytes allow; rename it")
@@ -345,7 +360,22 @@ def _build(cloud: PointCloud, scale: float | list[float] | None) -> tuple[Any, A
     if cloud.schema is not None:
         data = json.dumps({"schema": cloud.schema.name}).encode("utf-8")
         header.vlrs.append(laspy.VLR(user_id=_VLR_USER, record_id=1, description="lidarinspect metadata", record_data=data))
+    return header
 
+
+def _record(cloud: PointCloud, header: Any) -> Any:
+    """The point record of ``cloud`` under ``header`` (see :func:`_header`)."""
+    laspy = _laspy()
+    scales, offsets = np.asarray(header.scales, dtype=np.float64), np.asarray(header.offsets, dtype=np.float64)
+    fmt = header.point_format.id
+    std = set(header.point_format.standard_dimension_names)
+    classification = _classification(cloud)
+    codes_max = int(classification.max()) if classification is not None and len(classification) else 0
+    extras = _extras(cloud, std)
+    have = list(header.point_format.extra_dimension_names)
+    if [k for k, _a, _d in extras] != have:
+        raise WriteError(f"a chunk's fields {[k for k, _a, _d in extras]} differ from the first chunk's {have}")
+    inten = _intensity(cloud.fields["intensity"])[0] if "intensity" in cloud.fields else None
     n = len(cloud)
     record = laspy.ScaleAwarePointRecord.zeros(n, header=header)
     shift = cloud.offset - offsets
@@ -381,7 +411,14 @@ def _build(cloud: PointCloud, scale: float | list[float] | None) -> tuple[Any, A
             record[key] = arr
     for key, arr, _d in extras:
         record[key] = arr.astype(_extra_type(arr))
-    return header, record
+    return record
+
+
+
+
+def _build(cloud: PointCloud, scale: float | list[float] | None) -> tuple[Any, Any]:
+    header = _header(cloud, scale)
+    return header, _record(cloud, header)
 
 
 def write_las(cloud: PointCloud, dest: Any, compress: bool = False, scale: float | list[float] | None = None) -> None:
@@ -402,3 +439,62 @@ def write_las(cloud: PointCloud, dest: Any, compress: bool = False, scale: float
 def write_laz(cloud: PointCloud, dest: Any, scale: float | list[float] | None = None) -> None:
     """Write a LAZ file (LASzip compressed through lazrs)."""
     write_las(cloud, dest, compress=True, scale=scale)
+
+
+class LasChunkWriter:
+    """Write a LAS / LAZ file chunk by chunk, so a survey of any size never sits in memory.
+
+    The first chunk fixes the header (point format, scales, offsets, extra dimensions); every
+    later chunk must have the same fields. The file is written under a temporary name and
+    renamed on :meth:`close`; an exception inside ``with`` removes it, leaving no partial file.
+
+    >>> with LasChunkWriter("out.laz", compress=True, codes_max=18) as w:   # doctest: +SKIP
+    ...     for chunk in chunks:
+    ...         w.write(chunk)
+    """
+
+    def __init__(self, dest: str | os.PathLike, compress: bool = False, scale: float | list[float] | None = None,
+                 codes_max: int | None = None) -> None:
+        self.dest = Path(dest)
+        self.compress, self.scale, self.codes_max = compress, scale, codes_max
+        self.count = 0
+        self._stack = contextlib.ExitStack()
+        self._tmp: Path = self._stack.enter_context(atomic_path(self.dest))
+        self._writer: Any = None
+        self._header: Any = None
+
+    def write(self, chunk: PointCloud) -> None:
+        if self._header is None:
+            self._header = _header(chunk, self.scale, self.codes_max)
+            try:
+                self._writer = self._stack.enter_context(
+                    _laspy().open(self._tmp, mode="w", header=self._header, do_compress=self.compress))
+            except _errors() as exc:
+                raise WriteError(f"laspy could not write: {exc}", self.dest) from None
+        record = _record(chunk, self._header)  # quantised against the header's offsets
+        try:
+            self._writer.write_points(record)
+        except _errors() as exc:
+            raise WriteError(f"laspy could not write: {exc}", self.dest) from None
+        self.count += len(chunk)
+
+    def close(self) -> Path:
+        """Finish the file and rename it onto ``dest``."""
+        if self._header is None:
+            raise WriteError("no chunk was written; an empty survey has no header to write", self.dest)
+        self._stack.close()
+        return self.dest
+
+    def abort(self, exc: BaseException | None = None) -> None:
+        """Drop the partial file."""
+        err = exc or WriteError("writing was aborted", self.dest)
+        self._stack.__exit__(type(err), err, err.__traceback__)
+
+    def __enter__(self) -> LasChunkWriter:
+        return self
+
+    def __exit__(self, et: Any, ev: Any, tb: Any) -> None:
+        if et is None:
+            self.close()
+        else:
+            self._stack.__exit__(et, ev, tb)

@@ -18,18 +18,22 @@ __all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk"]
 
 def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[int, int]]:
     """Non-overlapping ``[f0, f1)`` frame ranges covering every frame in ``frames`` (the sorted
-    frame of every point), cut greedily from the first frame: a window ends before the frame
-    that would take it past ``budget`` points or ``width`` frames (a single frame holding more
-    than ``budget`` points is a window of its own)."""
+    frame of every point). Frames are first cut into aligned blocks ``[k·width, (k+1)·width)``;
+    each block is then cut greedily: a window ends before the frame that would take it past
+    ``budget`` points (a single frame holding more is a window of its own).
+
+    Every window lies inside one aligned block, so the windows of a survey do not depend on where
+    a tile or a file starts, as long as it starts at a multiple of ``width``."""
     ids, counts = np.unique(frames, return_counts=True)
     out: list[tuple[int, int]] = []
-    start, held = int(ids[0]), 0
+    start, held, block = int(ids[0]), 0, int(ids[0]) // width
     for f, c in zip(ids.tolist(), counts.tolist(), strict=True):
-        if held and (held + c > budget or f - start >= width):
-            out.append((start, min(f, start + width)))
+        if held and (held + c > budget or f // width != block):
+            out.append((start, min(f, (block + 1) * width)))
             start, held = f, 0
+        block = f // width
         held += c
-    out.append((start, min(int(ids[-1]) + 1, start + width)))
+    out.append((start, (block + 1) * width))
     return out
 
 

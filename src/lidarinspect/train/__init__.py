@@ -14,6 +14,7 @@
 Imports data, models, core and io of lidarinspect (not sim, not cli).
 """
 
+from ..core.metrics import ConfusionMatrix
 from ..models.checkpoint import (
     Checkpoint,
     load_checkpoint,
@@ -25,7 +26,6 @@ from ._log import COLUMNS as LOG_COLUMNS
 from ._log import read_log
 from .config import TrainConfig, load_config
 from .loop import TrainResult, fit, resolve_config
-from .metrics import ConfusionMatrix
 
 __all__ = [
     "TrainConfig",

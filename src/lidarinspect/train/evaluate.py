@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import ParameterError, SchemaMismatch
+from ..core.metrics import ConfusionMatrix
 from ..core.schema import IGNORE, ClassSchema, get_schema
-from .metrics import ConfusionMatrix
 
 __all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion"]
 

@@ -33,6 +33,7 @@ import torch
 from torch import nn
 
 from ..core.errors import ParameterError, WriteError
+from ..core.metrics import ConfusionMatrix
 from ..core.schema import IGNORE
 from ..models import create_model
 from ..models.checkpoint import (
@@ -45,7 +46,6 @@ from ..models.checkpoint import (
 from ._data import DataBundle, build_data, inverse_frequency_weights, make_loader
 from ._log import CSVLog, EpochProgress
 from .config import TrainConfig, load_config
-from .metrics import ConfusionMatrix
 
 __all__ = ["TrainResult", "fit", "resolve_config", "train_step", "make_loss", "make_optimizer",
            "make_scheduler", "pick_device", "validate", "rng_state", "set_rng_state"]

@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.errors import ParameterError
-from ..core.schema import IGNORE
+from .errors import ParameterError
+from .schema import IGNORE
 
 __all__ = ["ConfusionMatrix", "nanmean"]
 

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from lidarinspect.core.errors import ParameterError
-from lidarinspect.train.metrics import ConfusionMatrix, nanmean
+from lidarinspect.core.metrics import ConfusionMatrix, nanmean
 
 NAN = math.nan
 

@@ -1,0 +1,81 @@
+"""`lidarinspect segment INPUT... -o OUT`: label every point with a trained network.
+
+torch and the model load only when the command runs, so the CLI starts fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..core.errors import ParameterError
+
+__all__ = ["segment"]
+
+
+def segment(
+    inputs: Annotated[list[Path], typer.Argument(help="Survey files (any readable format).")],
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Output file (one input) or folder; "
+                                             "default: INPUT.labelled.EXT beside the input.")] = None,
+    scene: Annotated[str | None, typer.Option(help="catenary | building (default: guessed from the data).")] = None,
+    model: Annotated[str, typer.Option(help="'auto' (the shipped model for the scene), a pretrained name or a checkpoint.")] = "auto",
+    format: Annotated[str | None, typer.Option("--format", help="Output format extension (default: the input's).")] = None,
+    backend: Annotated[str, typer.Option(help="Inference backend (torch).")] = "torch",
+    batch_size: Annotated[int, typer.Option(help="Samples per forward pass.")] = 32,
+    chunk_size: Annotated[int, typer.Option(help="Points read per chunk (bounded memory).")] = 1_000_000,
+    threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the sampling (same seed, same labels).")] = 0,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
+) -> None:
+    """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
+    if not inputs:
+        raise ParameterError("give at least one input file")
+    for p in inputs:
+        if not p.is_file() and not p.is_dir():
+            raise ParameterError(f"{p}: no such file")
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from ..segment import Segmenter, segment_file
+
+    seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads)
+    console = Console(highlight=False)
+    many = len(inputs) > 1
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:,.0f} points"),
+                  TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), console=Console(stderr=True),
+                  disable=not progress, transient=True) as bar:
+        for src in inputs:
+            task = bar.add_task(src.name, total=None, rate="")
+
+            def advance(n: int, task: int = task) -> None:
+                bar.advance(task, n)
+                elapsed = bar.tasks[task].elapsed or 1e-9
+                bar.update(task, rate=f"{bar.tasks[task].completed / elapsed:,.0f} pts/s")
+
+            summary = segment_file(src, out, seg=seg, scene=scene, format=format, chunk_size=chunk_size,
+                                   many=many, on_points=advance)
+            table = Table(title=f"{summary['output']} ({summary['model']['name']}, {summary['backend']})")
+            table.add_column("class")
+            table.add_column("points", justify="right")
+            table.add_column("%", justify="right")
+            acc = summary.get("accuracy")
+            ious = {c["name"]: c["iou"] for c in acc["per_class"]} if acc else {}
+            if acc:
+                table.add_column("IoU vs input labels %", justify="right")
+            total = max(summary["points"], 1)
+            for c in summary["classes"]:
+                row = [c["name"], f"{c['points']:,}", f"{100 * c['points'] / total:.2f}"]
+                if acc:
+                    iou = ious.get(c["name"])
+                    row.append("–" if iou is None else f"{100 * iou:.2f}")
+                table.add_row(*row)
+            console.print(table)
+            line = (f"{summary['points']:,} points in {summary['seconds']['total']:.1f} s "
+                    f"({summary['points_per_second']:,.0f} points/s); summary {summary['output']}.json")
+            if acc:
+                line += (f"\naccuracy against the input's labels: OA {100 * acc['overall_accuracy']:.2f} %, "
+                         f"mIoU {100 * acc['miou']:.2f} %")
+            console.print(line)

@@ -1,0 +1,57 @@
+"""The per-point input features of a model, built the same way for training and segmentation.
+
+Shapes:
+    xyz: (m, 3) float64, already recentred; fields[name]: (m,) or (m, k) for the same m points;
+    returns (m, C) float32, columns in the order of ``names``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..core.errors import MissingField
+
+__all__ = ["BUILTIN_WIDTHS", "model_features"]
+
+#: features with a known width, which ``fill_missing`` may replace by zeros
+BUILTIN_WIDTHS = {"xyz": 3, "rgb": 3, "intensity": 1, "room_xyz": 3}
+
+
+def model_features(
+    names: tuple[str, ...], xyz: np.ndarray, fields: Mapping[str, np.ndarray], *,
+    local: np.ndarray | None = None, lo: np.ndarray | None = None, hi: np.ndarray | None = None,
+    intensity_scale: float = 1.0, fill_missing: bool = False, where: str = "the cloud",
+) -> np.ndarray:
+    """The feature matrix of ``names`` for m points.
+
+    rgb is scaled to [0, 1] (÷255 for uint8, ÷65535 for uint16); ``room_xyz`` is
+    ``(local - lo) / (hi - lo)`` in [0, 1] (``local``: the points' local coordinates, ``lo``,
+    ``hi``: the scene's bounds in the same frame); intensity is multiplied by
+    ``intensity_scale``; any other name is that field as float32 (all its k columns).
+    A missing field raises :class:`MissingField` naming ``where`` unless ``fill_missing``
+    and the feature has a known width (then zeros).
+    """
+    m = len(xyz)
+    cols = []
+    for name in names:
+        if name == "xyz":
+            cols.append(np.asarray(xyz, dtype=np.float32))
+        elif name == "room_xyz":
+            if local is None or lo is None or hi is None:
+                raise MissingField(f"{where}: feature 'room_xyz' needs the scene bounds")
+            extent = np.where(hi > lo, hi - lo, 1.0)
+            cols.append(((local - lo) / extent).astype(np.float32))
+        elif name not in fields:
+            if not fill_missing or name not in BUILTIN_WIDTHS:
+                raise MissingField(f"{where} has no field '{name}'; drop it from features")
+            cols.append(np.zeros((m, BUILTIN_WIDTHS[name]), np.float32))
+        else:
+            arr = fields[name]
+            if name == "rgb":
+                cols.append(arr.astype(np.float32) / (255.0 if arr.dtype == np.uint8 else 65535.0))
+            else:
+                arr = arr.astype(np.float32).reshape(m, -1)
+                cols.append(arr * np.float32(intensity_scale) if name == "intensity" else arr)
+    return np.concatenate(cols, axis=1)

@@ -1,0 +1,63 @@
+"""How a checkpoint wants its input cut and normalised, read from its contract."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..core.errors import ParameterError
+
+__all__ = ["SamplingPlan"]
+
+_WINDOWS = ("windows", "CatenaryWindows", "catenary")
+_BLOCKS = ("blocks", "RoomBlocks", "building", "s3dis")
+_RECENTER = {"centroid": "centroid", "window centroid": "centroid", "travel": "travel"}
+
+
+@dataclass(frozen=True)
+class SamplingPlan:
+    """The sampling contract of a checkpoint: catenary frame windows or x-y blocks.
+
+    ``kind`` 'windows': windows of ``frames_per_window`` frames (``adaptive``: also cut by
+    ``points``), stepping by ``stride`` frames, recentred per ``recenter``. ``kind`` 'blocks':
+    ``block_size`` m squares stepping by ``stride`` m, recentred on the block centre in x, y
+    and the scene floor in z.
+    """
+
+    kind: str
+    points: int
+    features: tuple[str, ...]
+    intensity_scale: float = 1.0
+    frames_per_window: int = 8
+    adaptive: bool = False
+    recenter: str = "centroid"
+    stride: float | None = None
+    block_size: float = 1.0
+
+    @classmethod
+    def from_contract(cls, contract: dict[str, Any]) -> SamplingPlan:
+        norm = contract.get("normalization") or {}
+        schema = contract.get("schema")
+        schema_name = schema.get("name") if isinstance(schema, dict) else schema
+        kind = None
+        for value in (norm.get("dataset"), (contract.get("data") or {}).get("dataset"), schema_name):
+            if value in _WINDOWS:
+                kind = "windows"
+            elif value in _BLOCKS:
+                kind = "blocks"
+            if kind:
+                break
+        if kind is None:
+            raise ParameterError("the checkpoint contract does not say how its samples were cut "
+                                 "(normalization.dataset); it cannot segment a survey")
+        recenter = _RECENTER.get(norm.get("recenter", "centroid"))
+        if kind == "windows" and recenter is None:
+            raise ParameterError(f"unknown normalization.recenter {norm.get('recenter')!r} in the checkpoint contract")
+        common = {"kind": kind, "points": int(contract["points_per_sample"]), "features": tuple(contract["features"]),
+                  "intensity_scale": float(norm.get("intensity_scale", 1.0))}
+        if kind == "windows":
+            width = int(norm.get("frames_per_window", 8))
+            return cls(frames_per_window=width, adaptive=bool(norm.get("adaptive", False)), recenter=recenter,
+                       stride=float(norm.get("stride") or width), **common)
+        size = float(norm.get("block_size", 1.0))
+        return cls(block_size=size, stride=float(norm.get("stride", size)), **common)

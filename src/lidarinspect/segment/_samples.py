@@ -1,0 +1,84 @@
+"""Cutting one tile of points into model samples that together hold every point.
+
+Samples are drawn exactly as the training datasets draw evaluation samples (cover mode): a
+window or block of n points gives ``ceil(n / points)`` chunks of one permutation, seeded by
+``(seed, window start)`` — a property of the data, so a point's samples do not depend on how the
+survey was split into tiles or chunks.
+
+Shapes:
+    xyz: (n, 3) float64 local coordinates of the tile; frame: (n,) int64.
+    yields (idx (points,) int64 into the tile, center (3,) float64 local).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from ..preprocess.tiling import adaptive_windows, block_edges, cover_chunk, window_starts
+from ._plan import SamplingPlan
+
+__all__ = ["window_samples", "block_samples", "window_tile_key"]
+
+
+def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarray]:
+    parts = max(1, -(-len(cand) // points))
+    for part in range(parts):
+        yield cand[cover_chunk(len(cand), points, part, np.random.default_rng(key))]
+
+
+def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) -> np.ndarray:
+    """The tile number of every point: aligned runs of ``tile_windows`` window widths."""
+    return np.floor_divide(frame, plan.frames_per_window * tile_windows)
+
+
+def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``)."""
+    if len(frame) == 0:
+        return
+    order = np.argsort(frame, kind="stable")
+    fs = frame[order]
+    width = plan.frames_per_window
+    if plan.adaptive:
+        ranges = adaptive_windows(fs, width, plan.points)
+    else:
+        first = int(fs[0]) - int(fs[0]) % width  # align fixed windows on multiples of the width too
+        starts = window_starts(first, int(fs[-1]), width, int(plan.stride or width))
+        ranges = [(int(s), int(s) + width) for s in starts]
+    for f0, f1 in ranges:
+        lo, hi = np.searchsorted(fs, [f0, f1], "left")
+        if hi <= lo:
+            continue
+        cand = order[lo:hi]
+        center = xyz[cand].mean(axis=0)
+        if plan.recenter == "travel":
+            center[:2] = 0.0
+        for idx in _chunks(cand, plan.points, [seed, f0]):
+            yield idx, center
+
+
+def block_samples(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray, plan: SamplingPlan, seed: int,
+                  ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Samples of the x-y blocks of one tile; ``lo``/``hi``: the whole scene's local bounds (the
+    block grid and the floor height come from the scene, not the tile)."""
+    if len(xyz) == 0:
+        return
+    size, stride = plan.block_size, float(plan.stride or plan.block_size)
+    x0, x1 = block_edges(float(lo[0]), float(hi[0]), size, stride)
+    y0, y1 = block_edges(float(lo[1]), float(hi[1]), size, stride)
+    order = np.argsort(xyz[:, 0], kind="stable")
+    xs = xyz[order, 0]
+    for i, (xa, xb) in enumerate(zip(x0, x1, strict=True)):
+        a, b = np.searchsorted(xs, [xa, xb], "left")[0], np.searchsorted(xs, xb, "right")
+        if b <= a:
+            continue
+        strip = order[a:b]
+        ys = xyz[strip, 1]
+        for j, (ya, yb) in enumerate(zip(y0, y1, strict=True)):
+            cand = strip[(ys >= ya) & (ys <= yb)]
+            if len(cand) == 0:
+                continue
+            center = np.array([(xa + xb) / 2, (ya + yb) / 2, lo[2]])
+            for idx in _chunks(np.sort(cand), plan.points, [seed, i, j]):
+                yield idx, center

@@ -1,0 +1,171 @@
+"""Label every point of a cloud with a trained network: cut into samples, predict, fuse.
+
+>>> seg = Segmenter()                        # the shipped model for the data's scene type
+>>> result = seg.predict(cloud)              # doctest: +SKIP
+>>> result.labels                            # (n,) uint8 class ids, one per point, input order
+
+Every point lies in at least one sample (cover sampling); a point predicted several times
+(overlapping windows or blocks, repeats inside a sample) gets the argmax of its summed
+log-probabilities.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import MissingField, ParameterError
+from ..core.pointcloud import PointCloud
+from ..core.schema import IGNORE, ClassSchema
+from ..deploy import make_backend
+from ..models.pretrained import default_pretrained, resolve_checkpoint
+from ..preprocess.features import model_features
+from ._plan import SamplingPlan
+from ._samples import block_samples, window_samples
+
+__all__ = ["Segmenter", "Prediction", "guess_scene", "SCENES"]
+
+#: scene type → class schema of its default model
+SCENES = {"catenary": "catenary", "building": "s3dis"}
+#: metres of travel per frame assumed when a catenary cloud has no 'frame' field (1 m/s at 25 Hz)
+FRAME_SPACING = 0.04
+
+
+def guess_scene(cloud: PointCloud) -> str:
+    """'catenary' for eq. 7 clouds (a 'frame' field, a catenary schema, or long along z), else 'building'."""
+    schema = getattr(cloud.schema, "name", None)
+    if schema == "catenary" or "frame" in cloud.fields:
+        return "catenary"
+    if schema == "s3dis":
+        return "building"
+    if len(cloud) == 0:
+        return "building"
+    ext = np.ptp(cloud.xyz, axis=0)
+    return "catenary" if ext[2] > 3 * max(ext[0], ext[1], 1e-9) else "building"
+
+
+@dataclass
+class Prediction:
+    """Labels (schema class ids, input order) and the fused per-point evidence."""
+
+    labels: np.ndarray
+    logp: np.ndarray
+    votes: np.ndarray
+    samples: int
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+class Segmenter:
+    """A checkpoint ready to label clouds.
+
+    Args:
+        model: 'auto' (the shipped model for ``scene``), a pretrained name or a checkpoint path.
+        scene: 'catenary' or 'building' (None: guessed per cloud when ``model`` is 'auto').
+        backend: inference backend (see :mod:`lidarinspect.deploy`).
+        batch_size: samples per forward pass.
+        seed: seed of the cover sampling (the same seed gives the same labels).
+        threads: torch intra-op threads (None: torch's default).
+        frame_spacing: metres per frame used to derive frames from z when a catenary cloud has none.
+    """
+
+    def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
+                 batch_size: int = 32, seed: int = 0, threads: int | None = None,
+                 frame_spacing: float = FRAME_SPACING) -> None:
+        if scene is not None and scene not in SCENES:
+            raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
+        if batch_size < 1:
+            raise ParameterError(f"batch_size must be >= 1, got {batch_size}")
+        if not frame_spacing > 0:
+            raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
+        self.model_spec, self.scene, self.backend_name = str(model), scene, backend
+        self.batch_size, self.seed, self.threads, self.frame_spacing = int(batch_size), int(seed), threads, frame_spacing
+        self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
+
+    def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
+        """(checkpoint, backend, plan) for ``scene`` (cached)."""
+        spec = self.model_spec
+        if spec == "auto":
+            scene = scene or self.scene
+            if scene is None:
+                raise ParameterError("model 'auto' needs a scene type: give scene='catenary' or 'building'")
+            spec = default_pretrained(SCENES[scene])
+        if spec not in self._loaded:
+            ckpt = resolve_checkpoint(spec)
+            backend = make_backend(self.backend_name, ckpt.build_model(), threads=self.threads)
+            self._loaded[spec] = (ckpt, backend, SamplingPlan.from_contract(ckpt.contract))
+        return self._loaded[spec]
+
+    def schema_for(self, cloud: PointCloud) -> ClassSchema:
+        return self.load(self.scene or guess_scene(cloud))[0].schema
+
+    # -- prediction ----------------------------------------------------------------------
+    def _frames(self, cloud: PointCloud) -> np.ndarray:
+        if "frame" in cloud.fields:
+            return np.asarray(cloud.fields["frame"]).astype(np.int64).reshape(-1)
+        return np.floor(cloud.xyz[:, 2] / self.frame_spacing).astype(np.int64)
+
+    def samples(self, cloud: PointCloud, plan: SamplingPlan, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        if plan.kind == "windows":
+            return window_samples(cloud.xyz, self._frames(cloud), plan, self.seed)
+        lo, hi = bounds if bounds is not None else (cloud.xyz.min(axis=0), cloud.xyz.max(axis=0))
+        return block_samples(cloud.xyz, lo, hi, plan, self.seed)
+
+    def predict(self, cloud: PointCloud, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                on_batch: Callable[[int], None] | None = None) -> Prediction:
+        """Labels for every point of ``cloud``. ``bounds``: the whole scene's local (lo, hi) when
+        ``cloud`` is a tile of a building (block grid, floor height and room_xyz use them)."""
+        if not isinstance(cloud, PointCloud):
+            raise ParameterError(f"predict needs a PointCloud, got {type(cloud).__name__}")
+        ckpt, backend, plan = self.load(self.scene or guess_scene(cloud))
+        n, k = len(cloud), len(ckpt.schema)
+        logp = np.zeros((n, k), dtype=np.float32)
+        votes = np.zeros(n, dtype=np.int32)
+        t = {"prepare": 0.0, "model": 0.0, "fuse": 0.0}
+        if n == 0:
+            return Prediction(np.zeros(0, np.uint8), logp, votes, 0, t)
+        lo, hi = bounds if bounds is not None else (cloud.xyz.min(axis=0), cloud.xyz.max(axis=0))
+        missing = [f for f in plan.features if f not in ("xyz", "room_xyz") and f not in cloud.fields]
+        if missing:
+            raise MissingField(f"the model '{ckpt.model_name}' needs input fields {missing}, which "
+                               f"{cloud.source or 'the cloud'} lacks; pick another --model")
+        batch_idx: list[np.ndarray] = []
+        batch_x: list[np.ndarray] = []
+        count = 0
+
+        def flush() -> None:
+            t1 = time.perf_counter()
+            out = backend(np.stack(batch_x))
+            t2 = time.perf_counter()
+            idx = np.concatenate(batch_idx)
+            np.add.at(logp, idx, out.reshape(-1, k))
+            np.add.at(votes, idx, 1)
+            t["model"] += t2 - t1
+            t["fuse"] += time.perf_counter() - t2
+            if on_batch is not None:
+                on_batch(len(batch_x))
+            batch_idx.clear()
+            batch_x.clear()
+
+        t0 = time.perf_counter()
+        for idx, center in self.samples(cloud, plan, (lo, hi)):
+            local = cloud.xyz[idx]
+            fields = {f: cloud.fields[f][idx] for f in plan.features if f in cloud.fields}
+            batch_x.append(model_features(plan.features, local - center, fields, local=local, lo=lo, hi=hi,
+                                          intensity_scale=plan.intensity_scale, where=str(cloud.source or "the cloud")))
+            batch_idx.append(idx)
+            count += 1
+            if len(batch_x) == self.batch_size:
+                t["prepare"] += time.perf_counter() - t0
+                flush()
+                t0 = time.perf_counter()
+        if batch_x:
+            t["prepare"] += time.perf_counter() - t0
+            flush()
+        ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
+        labels = np.where(votes > 0, ids[np.argmax(logp, axis=1)], IGNORE).astype(np.uint8)
+        return Prediction(labels, logp, votes, count, t)

@@ -1,0 +1,210 @@
+"""Segment survey files of any size: stream chunks, cut tiles along the track, label, stitch.
+
+A catenary survey is read in chunks; points are grouped into tiles of ``tile_windows`` aligned
+frame windows (a window never straddles two tiles, see :mod:`lidarinspect.preprocess.tiling`)
+and every complete tile is labelled as soon as the stream has passed it, so memory holds a
+couple of tiles plus one byte per point. The labels are then written back in the input's
+point order with a second streaming pass (LAS / LAZ chunk by chunk; other formats whole).
+Buildings are labelled whole (their scene bounds decide the block grid).
+
+>>> summary = segment_file("survey.laz", "labelled.laz")      # doctest: +SKIP
+>>> summary["classes"][0]["name"], summary["points_per_second"]  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io
+from ..core._atomic import atomic_path
+from ..core.errors import ParameterError
+from ..core.metrics import ConfusionMatrix
+from ..core.pointcloud import PointCloud
+from ..core.schema import IGNORE, ClassSchema
+from ..io.las import LasChunkWriter
+from ._samples import window_tile_key
+from .engine import Segmenter, guess_scene
+
+__all__ = ["segment_file", "label_stream", "summary_of"]
+
+_CHUNKED_OUT = (".las", ".laz")
+
+
+class _Labels:
+    """A growable uint8 array of one label per input point."""
+
+    def __init__(self) -> None:
+        self.data = np.full(1 << 16, IGNORE, dtype=np.uint8)
+
+    def put(self, index: np.ndarray, labels: np.ndarray) -> None:
+        need = int(index.max()) + 1 if len(index) else 0
+        if need > len(self.data):
+            grown = np.full(max(need, 2 * len(self.data)), IGNORE, dtype=np.uint8)
+            grown[: len(self.data)] = self.data
+            self.data = grown
+        self.data[index] = labels
+
+
+def _keep(cloud: PointCloud, names: set[str]) -> dict[str, np.ndarray]:
+    return {k: v for k, v in cloud.fields.items() if k in names}
+
+
+def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64,
+                 on_points: Callable[[int], None] | None = None) -> tuple[np.ndarray, dict[str, float], int]:
+    """Labels (one per point, input order) of a catenary survey given as an iterable of chunks.
+
+    Returns (labels (n,) uint8, seconds by stage, samples). The labels do not depend on the
+    chunk size: tiles, windows and samples are functions of the frames alone.
+    """
+    ckpt, _backend, plan = seg.load(scene)
+    if plan.kind != "windows":
+        raise ParameterError(f"label_stream cuts frame windows; the model '{ckpt.model_name}' wants {plan.kind}")
+    need = {*plan.features, "frame"} - {"xyz", "room_xyz"}
+    labels = _Labels()
+    tiles: dict[int, list[tuple[np.ndarray, PointCloud]]] = {}
+    seconds = {"prepare": 0.0, "model": 0.0, "fuse": 0.0}
+    samples, start, last_key, monotone = 0, 0, None, True
+
+    def run(key: int) -> None:
+        nonlocal samples
+        parts = tiles.pop(key)
+        index = np.concatenate([p[0] for p in parts])
+        cloud = PointCloud.concat([p[1] for p in parts]) if len(parts) > 1 else parts[0][1]
+        pred = seg.predict(cloud)
+        labels.put(index, pred.labels)
+        samples += pred.samples
+        for k, v in pred.seconds.items():
+            seconds[k] += v
+
+    for chunk in chunks:
+        n = len(chunk)
+        if n == 0:
+            continue
+        small = PointCloud(chunk.xyz, chunk.offset, fields=_keep(chunk, need))
+        frames = seg._frames(small)
+        if "frame" not in small.fields:
+            small = small.with_fields(frame=frames)
+        keys = window_tile_key(frames, plan, tile_windows)
+        index = np.arange(start, start + n, dtype=np.int64)
+        order = np.argsort(keys, kind="stable")
+        ks = keys[order]
+        cuts = np.flatnonzero(np.diff(ks)) + 1
+        for grp in np.split(order, cuts):
+            key = int(keys[grp[0]])
+            tiles.setdefault(key, []).append((index[grp], small[grp] if len(grp) < n else small))
+        lo_key = int(ks[0])
+        if last_key is not None and lo_key < last_key:
+            monotone = False  # frames go back: keep every tile until the end
+        last_key = max(int(ks[-1]), last_key if last_key is not None else int(ks[-1]))
+        if monotone:
+            for key in sorted(k for k in tiles if k < lo_key):
+                run(key)
+        start += n
+        if on_points is not None:
+            on_points(n)
+    for key in sorted(tiles):
+        run(key)
+    return labels.data[:start].copy(), seconds, samples
+
+
+def summary_of(labels: np.ndarray, schema: ClassSchema, truth: np.ndarray | None = None) -> dict[str, Any]:
+    """Per-class counts and colours (and accuracy against ``truth`` labels when given)."""
+    counts = np.bincount(labels[labels != IGNORE], minlength=256)
+    out: dict[str, Any] = {
+        "classes": [{"id": c.id, "name": c.name, "color": list(c.color), "points": int(counts[c.id])}
+                    for c in schema.classes],
+        "unlabelled": int((labels == IGNORE).sum()),
+    }
+    if truth is not None:
+        cm = ConfusionMatrix(len(schema))
+        cm.update(labels.astype(np.int64), truth.astype(np.int64))
+        acc = cm.to_dict(schema.names)
+        out["accuracy"] = {k: acc[k] for k in ("overall_accuracy", "miou", "mean_accuracy", "mean_precision",
+                                               "per_class")}
+        out["accuracy"]["points_scored"] = int(cm.total)
+    return out
+
+
+def _output_path(src: Path, out: Path | None, fmt: str | None, many: bool) -> Path:
+    ext = f".{fmt.lower().lstrip('.')}" if fmt else None
+    if out is None:
+        return src.with_name(f"{src.name.split('.')[0]}.labelled{ext or ''.join(src.suffixes[-1:])}")
+    if many or out.is_dir() or str(out).endswith(os.sep):
+        out.mkdir(parents=True, exist_ok=True)
+        return out / f"{src.name.split('.')[0]}.labelled{ext or ''.join(src.suffixes[-1:])}"
+    return out.with_suffix(ext) if ext else out
+
+
+def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *, seg: Segmenter | None = None,
+                 scene: str | None = None, format: str | None = None, chunk_size: int = 1_000_000,
+                 tile_windows: int = 64, many: bool = False, on_points: Callable[[int], None] | None = None,
+                 ) -> dict[str, Any]:
+    """Label every point of ``src`` and write ``out`` (+ ``out``.json summary); returns the summary."""
+    src = Path(src)
+    seg = seg or Segmenter()
+    if chunk_size < 1:
+        raise ParameterError(f"chunk_size must be >= 1, got {chunk_size}")
+    dest = _output_path(src, Path(out) if out is not None else None, format, many)
+    t0 = time.perf_counter()
+    first = next(iter(io.read_chunks(src, min(chunk_size, 200_000))), None)
+    if first is None or len(first) == 0:
+        raise ParameterError(f"{src}: the file holds no points")
+    scene = scene or seg.scene or guess_scene(first)
+    ckpt, backend, plan = seg.load(scene)
+    truth_field = "label" if "label" in first.fields else None
+    if plan.kind == "windows":
+        labels, secs, samples = label_stream(io.read_chunks(src, chunk_size), seg, scene, tile_windows, on_points)
+    else:
+        cloud = io.read(src)
+        pred = seg.predict(cloud)
+        labels, secs, samples = pred.labels, pred.seconds, pred.samples
+        if on_points is not None:
+            on_points(len(cloud))
+    t1 = time.perf_counter()
+    truth = _write(src, dest, labels, ckpt.schema, chunk_size, truth_field)
+    t2 = time.perf_counter()
+    summary = {
+        "input": str(src), "output": str(dest), "points": int(len(labels)), "scene": scene,
+        "model": {"name": ckpt.model_name, "checkpoint": str(ckpt.path), "schema": ckpt.schema.name,
+                  "features": list(plan.features), "points_per_sample": plan.points},
+        "backend": backend.name, "samples": samples,
+        **summary_of(labels, ckpt.schema, truth),
+        "seconds": {"label": round(t1 - t0, 3), "write": round(t2 - t1, 3), "total": round(t2 - t0, 3),
+                    **{k: round(v, 3) for k, v in secs.items()}},
+        "points_per_second": round(len(labels) / max(t2 - t0, 1e-9), 1),
+    }
+    with atomic_path(Path(f"{dest}.json")) as tmp:
+        tmp.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    return summary
+
+
+def _write(src: Path, dest: Path, labels: np.ndarray, schema: ClassSchema, chunk_size: int,
+           truth_field: str | None) -> np.ndarray | None:
+    """Write the input with ``label`` (and ASPRS classification) in a second streaming pass;
+    returns the input's own labels (the truth, if it had any)."""
+    truths: list[np.ndarray] = []
+    start = 0
+
+    def labelled(chunk: PointCloud) -> PointCloud:
+        nonlocal start
+        lab = labels[start:start + len(chunk)]
+        start += len(chunk)
+        if truth_field is not None:
+            truths.append(np.asarray(chunk.fields[truth_field]).astype(np.uint8))
+        return chunk.drop(["label", "classification"]).with_fields(label=lab).with_schema(schema, validate=False)
+
+    if dest.suffix.lower() in _CHUNKED_OUT:
+        codes = max(schema.to_asprs(np.array([c.id for c in schema.classes], dtype=np.uint8)).max(), 0)
+        with LasChunkWriter(dest, compress=dest.suffix.lower() == ".laz", codes_max=int(codes)) as w:
+            for chunk in io.read_chunks(src, chunk_size):
+                w.write(labelled(chunk))
+    else:
+        io.write(labelled(io.read(src)), dest)
+    return np.concatenate(truths) if truths else None
