@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from lidarinspect.train.report import report_markdown
 
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
-                  eval_seconds: float, command: str) -> str:
+                  eval_seconds: float, command: str, threads: int) -> str:
     cfg = contract.get("config") or {}
     data = contract.get("data") or {}
     scenes = data.get("scenes") or {}
@@ -54,11 +55,11 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         f"- Epochs: {contract.get('epoch')} of {cfg.get('epochs')} (best validation epoch kept), batch {cfg.get('batch_size')}, "
         f"Adam lr {cfg.get('lr')} ({cfg.get('scheduler')}), class weights {cfg.get('class_weights')}, "
         f"augmentation {cfg.get('augment') or 'none'}, seed {cfg.get('seed')}.",
-        f"- Wall time: {seconds / 60:.1f} min of training on this machine's 2 CPU cores "
-        f"({torch.__version__}, {torch.get_num_threads()} threads); evaluation {eval_seconds:.0f} s.",
+        f"- Wall time: {seconds / 60:.1f} min of training on a 2-core CPU (torch {torch.__version__}, "
+        f"{threads} threads); held-out evaluation {eval_seconds:.0f} s.",
         f"- Reproduce: `{command}`.",
         "", "## Held-out test metrics (every point of every test scene scored)", "",
-        report_markdown(test, f"{name} on the held-out test scenes").strip(), "",
+        report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
         "## Limits",
         "- Trained on simulated scenes only; real scans differ (materials, noise, clutter) and may need fine-tuning "
         "(`lidarinspect train --model ... --data YOUR_LABELLED_LAS/`).",
@@ -74,6 +75,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, required=True, help="training wall time")
     ap.add_argument("--command", default="scripts/train_default_models.sh")
     ap.add_argument("--batch-size", type=int, default=32)
+    ap.add_argument("--threads", type=int, default=int(os.environ.get("OMP_NUM_THREADS", "2")),
+                    help="torch threads the training used (for the card)")
     args = ap.parse_args()
     pretrained_info(args.name)  # a known name
     ckpt = load_checkpoint(args.checkpoint)
@@ -92,7 +95,8 @@ def main() -> None:
                               "command": args.command}
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
     out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
-    card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds, args.command)
+    card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds,
+                         args.command, args.threads)
     tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
     tmp.write_text(card, encoding="utf-8")
     tmp.replace(PRETRAINED_DIR / f"{args.name}.md")

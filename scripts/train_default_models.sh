@@ -24,7 +24,7 @@ $LI train --data "$CAT" --model robotnet --points 512 --frames-per-window 150 --
     --out "$WORK/robotnet-catenary" --no-progress
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
-    --name robotnet-catenary --seconds $((t1 - t0)) --command "scripts/train_default_models.sh"
+    --name robotnet-catenary --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh"
 
 # -- robotnet-building: 12 buildings x 3 rooms train (8 finished, 4 at stage 0.6), 1 val, 2 test --
 BLD="$WORK/building"
@@ -39,5 +39,5 @@ $LI train --data "$BLD" --model robotnet --points 2048 --block-size 2 --block-st
     --batch-size 8 --epochs 12 --lr 0.003 --out "$WORK/robotnet-building" --no-progress
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-building/best.safetensors" "$BLD" \
-    --name robotnet-building --seconds $((t1 - t0)) --command "scripts/train_default_models.sh"
+    --name robotnet-building --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh"
 $LI models --pretrained
