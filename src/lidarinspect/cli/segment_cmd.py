@@ -6,11 +6,11 @@ torch and the model load only when the command runs, so the CLI starts fast.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from ..core.errors import ParameterError
+from ..core.errors import ParameterError, ReadError
 
 __all__ = ["segment"]
 
@@ -27,22 +27,45 @@ def segment(
     chunk_size: Annotated[int, typer.Option(help="Points read per chunk (bounded memory).")] = 1_000_000,
     threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the sampling (same seed, same labels).")] = 0,
+    engine: Annotated[str, typer.Option(help="local | dask (tiles on a Dask cluster).")] = "local",
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (default: a LocalCluster).")] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes of the LocalCluster.")] = 2,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
     if not inputs:
         raise ParameterError("give at least one input file")
     for p in inputs:
-        if not p.is_file() and not p.is_dir():
-            raise ParameterError(f"{p}: no such file")
+        if not p.exists():
+            raise ReadError("no such file or folder; check the path", p)
+    from rich.console import Console
+
+    from ..segment import Segmenter
+
+    if engine not in ("local", "dask"):
+        raise ParameterError(f"--engine must be local or dask, got {engine!r}")
+    seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads)
+    console = Console(highlight=False)
+    tiles = None
+    if engine == "dask":
+        from ..segment.dask_engine import DaskTiles
+
+        tiles = DaskTiles(seg, scheduler=scheduler, workers=workers, scene=scene or "catenary")
+    try:
+        _run(inputs, out, seg, scene, format, chunk_size, progress, console, tiles)
+    finally:
+        if tiles is not None:
+            tiles.close()
+
+
+def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, format: str | None, chunk_size: int,
+         progress: bool, console: Any, tiles: Any) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from ..segment import Segmenter, segment_file
+    from ..segment import segment_file
 
-    seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads)
-    console = Console(highlight=False)
     many = len(inputs) > 1
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:,.0f} points"),
                   TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), console=Console(stderr=True),
@@ -56,8 +79,9 @@ def segment(
                 bar.update(task, rate=f"{bar.tasks[task].completed / elapsed:,.0f} pts/s")
 
             summary = segment_file(src, out, seg=seg, scene=scene, format=format, chunk_size=chunk_size,
-                                   many=many, on_points=advance)
-            table = Table(title=f"{summary['output']} ({summary['model']['name']}, {summary['backend']})")
+                                   many=many, on_points=advance, engine=tiles)
+            table = Table(title=f"{summary['output']} ({summary['model']['name']}, {summary['backend']}, "
+                                f"{summary['engine']} engine)")
             table.add_column("class")
             table.add_column("points", justify="right")
             table.add_column("%", justify="right")

@@ -32,7 +32,7 @@ from ..io.las import LasChunkWriter
 from ._samples import window_tile_key
 from .engine import Segmenter, guess_scene
 
-__all__ = ["segment_file", "label_stream", "summary_of"]
+__all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles"]
 
 _CHUNKED_OUT = (".las", ".laz")
 
@@ -56,32 +56,60 @@ def _keep(cloud: PointCloud, names: set[str]) -> dict[str, np.ndarray]:
     return {k: v for k, v in cloud.fields.items() if k in names}
 
 
+class LocalTiles:
+    """Runs each tile at once in this process (the default engine)."""
+
+    name = "local"
+
+    def __init__(self, seg: Segmenter) -> None:
+        self.seg = seg
+
+    def submit(self, key: int, cloud: PointCloud) -> Any:
+        pred = self.seg.predict(cloud)
+        return pred.labels, pred.samples, pred.seconds
+
+    def result(self, key: int, handle: Any) -> tuple[np.ndarray, int, dict[str, float]]:
+        return handle
+
+
 def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64,
-                 on_points: Callable[[int], None] | None = None) -> tuple[np.ndarray, dict[str, float], int]:
+                 on_points: Callable[[int], None] | None = None, engine: Any = None,
+                 ) -> tuple[np.ndarray, dict[str, float], int]:
     """Labels (one per point, input order) of a catenary survey given as an iterable of chunks.
 
     Returns (labels (n,) uint8, seconds by stage, samples). The labels do not depend on the
-    chunk size: tiles, windows and samples are functions of the frames alone.
+    chunk size, the tile order or the engine: tiles, windows and samples are functions of the
+    frames alone. ``engine``: :class:`LocalTiles` (default) or a Dask engine
+    (:mod:`lidarinspect.segment.dask_engine`), whose ``submit`` may return a future.
     """
     ckpt, _backend, plan = seg.load(scene)
     if plan.kind != "windows":
         raise ParameterError(f"label_stream cuts frame windows; the model '{ckpt.model_name}' wants {plan.kind}")
+    if tile_windows < 1:
+        raise ParameterError(f"tile_windows must be >= 1, got {tile_windows}")
+    engine = engine or LocalTiles(seg)
     need = {*plan.features, "frame"} - {"xyz", "room_xyz"}
     labels = _Labels()
     tiles: dict[int, list[tuple[np.ndarray, PointCloud]]] = {}
+    pending: list[tuple[int, np.ndarray, Any]] = []
     seconds = {"prepare": 0.0, "model": 0.0, "fuse": 0.0}
     samples, start, last_key, monotone = 0, 0, None, True
 
-    def run(key: int) -> None:
+    def collect(key: int, index: np.ndarray, handle: Any) -> None:
         nonlocal samples
+        lab, count, secs = engine.result(key, handle)
+        labels.put(index, lab)
+        samples += count
+        for k, v in secs.items():
+            seconds[k] += v
+
+    def run(key: int) -> None:
         parts = tiles.pop(key)
         index = np.concatenate([p[0] for p in parts])
         cloud = PointCloud.concat([p[1] for p in parts]) if len(parts) > 1 else parts[0][1]
-        pred = seg.predict(cloud)
-        labels.put(index, pred.labels)
-        samples += pred.samples
-        for k, v in pred.seconds.items():
-            seconds[k] += v
+        pending.append((key, index, engine.submit(key, cloud)))
+        while pending and (engine.name == "local" or len(pending) > 2 * getattr(engine, "workers", 1)):
+            collect(*pending.pop(0))
 
     for chunk in chunks:
         n = len(chunk)
@@ -111,6 +139,8 @@ def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64
             on_points(n)
     for key in sorted(tiles):
         run(key)
+    while pending:
+        collect(*pending.pop(0))
     return labels.data[:start].copy(), seconds, samples
 
 
@@ -145,7 +175,7 @@ def _output_path(src: Path, out: Path | None, fmt: str | None, many: bool) -> Pa
 def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *, seg: Segmenter | None = None,
                  scene: str | None = None, format: str | None = None, chunk_size: int = 1_000_000,
                  tile_windows: int = 64, many: bool = False, on_points: Callable[[int], None] | None = None,
-                 ) -> dict[str, Any]:
+                 engine: Any = None) -> dict[str, Any]:
     """Label every point of ``src`` and write ``out`` (+ ``out``.json summary); returns the summary."""
     src = Path(src)
     seg = seg or Segmenter()
@@ -160,7 +190,8 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     ckpt, backend, plan = seg.load(scene)
     truth_field = "label" if "label" in first.fields else None
     if plan.kind == "windows":
-        labels, secs, samples = label_stream(io.read_chunks(src, chunk_size), seg, scene, tile_windows, on_points)
+        labels, secs, samples = label_stream(io.read_chunks(src, chunk_size), seg, scene, tile_windows, on_points,
+                                             engine=engine)
     else:
         cloud = io.read(src)
         pred = seg.predict(cloud)
@@ -174,7 +205,7 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
         "input": str(src), "output": str(dest), "points": int(len(labels)), "scene": scene,
         "model": {"name": ckpt.model_name, "checkpoint": str(ckpt.path), "schema": ckpt.schema.name,
                   "features": list(plan.features), "points_per_sample": plan.points},
-        "backend": backend.name, "samples": samples,
+        "backend": backend.name, "engine": getattr(engine, "name", "local"), "samples": samples,
         **summary_of(labels, ckpt.schema, truth),
         "seconds": {"label": round(t1 - t0, 3), "write": round(t2 - t1, 3), "total": round(t2 - t0, 3),
                     **{k: round(v, 3) for k, v in secs.items()}},

@@ -1,0 +1,96 @@
+"""The Dask engine: label the tiles of a survey on a Dask cluster.
+
+>>> with DaskTiles(seg) as engine:                       # a LocalCluster of 2 worker processes
+...     summary = segment_file("survey.laz", "out.laz", seg=seg, engine=engine)   # doctest: +SKIP
+>>> DaskTiles(seg, scheduler="tcp://10.0.0.5:8786")      # an existing cluster   # doctest: +SKIP
+
+Each tile is one task: the worker builds (and caches) a :class:`Segmenter` from the same
+settings, so its labels are exactly the local engine's. A task that fails is retried
+``retries`` times; a tile that still fails raises :class:`TileError` naming the tile's frames.
+The model must be reachable from the workers: a shipped name, or a checkpoint path they can read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import LidarInspectError, MissingDependency, ParameterError
+from ..core.pointcloud import PointCloud
+from .engine import Segmenter
+
+__all__ = ["DaskTiles", "TileError"]
+
+_CACHE: dict[tuple, Segmenter] = {}
+
+
+class TileError(LidarInspectError):
+    """A tile failed on the cluster even after its retries."""
+
+    exit_code = 3
+
+
+def _settings(seg: Segmenter) -> dict[str, Any]:
+    return {"model": seg.model_spec, "scene": seg.scene, "backend": seg.backend_name, "batch_size": seg.batch_size,
+            "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing}
+
+
+def _predict_tile(settings: dict[str, Any], scene: str, xyz: np.ndarray, offset: np.ndarray,
+                  fields: dict[str, np.ndarray]) -> tuple[np.ndarray, int, dict[str, float]]:
+    """Run on a worker: the labels of one tile."""
+    key = tuple(sorted(settings.items()))
+    seg = _CACHE.get(key)
+    if seg is None:
+        seg = _CACHE[key] = Segmenter(**{**settings, "scene": settings["scene"] or scene})
+    pred = seg.predict(PointCloud(xyz, offset, fields=fields))
+    return pred.labels, pred.samples, pred.seconds
+
+
+class DaskTiles:
+    """Submits tiles to a Dask cluster (a new LocalCluster of ``workers`` processes when no
+    ``scheduler`` address is given); use as a context manager to shut the cluster down."""
+
+    name = "dask"
+
+    def __init__(self, seg: Segmenter, scheduler: str | None = None, workers: int = 2, retries: int = 2,
+                 scene: str = "catenary") -> None:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise MissingDependency("dask[distributed]", "dask", "the Dask engine (--engine dask)") from None
+        if workers < 1 or retries < 0:
+            raise ParameterError(f"workers must be >= 1 and retries >= 0, got {workers}, {retries}")
+        self.settings, self.scene, self.retries, self.workers = _settings(seg), scene, retries, workers
+        self._cluster = None
+        if scheduler:
+            self.client = Client(scheduler, timeout="30s")
+        else:
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=40)
+            self.client = Client(self._cluster)
+        self.failed: list[int] = []
+
+    def submit(self, key: int, cloud: PointCloud) -> Any:
+        return self.client.submit(_predict_tile, self.settings, self.scene, cloud.xyz, cloud.offset,
+                                  dict(cloud.fields), retries=self.retries, key=f"lidarinspect-tile-{key}-{id(cloud)}",
+                                  pure=False)
+
+    def result(self, key: int, handle: Any) -> tuple[np.ndarray, int, dict[str, float]]:
+        try:
+            return handle.result()
+        except Exception as exc:  # noqa: BLE001 - any worker-side failure becomes a typed, named error
+            self.failed.append(key)
+            raise TileError(f"tile {key} failed on the cluster after {self.retries} retries: "
+                            f"{type(exc).__name__}: {exc}") from exc
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def __enter__(self) -> DaskTiles:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
