@@ -16,7 +16,7 @@ __all__ = ["segment"]
 
 
 def segment(
-    inputs: Annotated[list[Path], typer.Argument(help="Survey files (any readable format).")],
+    inputs: Annotated[list[Path] | None, typer.Argument(help="Survey files (any readable format).")] = None,
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Output file (one input) or folder; "
                                              "default: INPUT.labelled.EXT beside the input.")] = None,
     scene: Annotated[str | None, typer.Option(help="catenary | building (default: guessed from the data).")] = None,
@@ -30,11 +30,19 @@ def segment(
     engine: Annotated[str, typer.Option(help="local | dask (tiles on a Dask cluster).")] = "local",
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (default: a LocalCluster).")] = None,
     workers: Annotated[int, typer.Option(help="Worker processes of the LocalCluster.")] = 2,
+    stream: Annotated[str | None, typer.Option(help="Label frames as they arrive from a frames file or "
+                                               "tcp://HOST:PORT (CoLa A LMDscandata); writes -o LAS/LAZ.")] = None,
+    realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz.")] = False,
+    speed: Annotated[float, typer.Option(help="Robot speed (m/s) for d_i of telegrams without encoder.")] = 1.0,
+    emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames.")] = 4,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
+    if stream is not None:
+        _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every)
+        return
     if not inputs:
-        raise ParameterError("give at least one input file")
+        raise ParameterError("give at least one input file (or --stream SOURCE)")
     for p in inputs:
         if not p.exists():
             raise ReadError("no such file or folder; check the path", p)
@@ -103,3 +111,27 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
                 line += (f"\naccuracy against the input's labels: OA {100 * acc['overall_accuracy']:.2f} %, "
                          f"mIoU {100 * acc['miou']:.2f} %")
             console.print(line)
+
+
+def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
+            threads: int | None, realtime: bool, speed: float, emit_every: int) -> None:
+    import json
+
+    from rich.console import Console
+
+    from ..segment import Segmenter
+    from ..segment.stream import open_source, stream_to_file
+
+    if out is None or out.suffix.lower() not in (".las", ".laz"):
+        raise ParameterError("--stream writes a LAS or LAZ file: give -o OUT.las or OUT.laz")
+    seg = Segmenter(model=model, scene="catenary", backend=backend, batch_size=batch_size, seed=seed, threads=threads)
+    summary = stream_to_file(open_source(source, realtime=realtime, speed=speed), out, seg, emit_every)
+    lat = summary["latency_ms"]
+    Console(highlight=False).print(
+        f"{summary['frames']:,} frames, {summary['points']:,} points → {out} in {summary['seconds']:.1f} s "
+        f"({summary['frames_per_second']:.1f} frames/s); latency per frame median {lat['median']} ms, "
+        f"p95 {lat['p95']} ms, max {lat['max']} ms")
+    from ..core._atomic import atomic_path
+
+    with atomic_path(Path(f"{out}.json")) as tmp:
+        tmp.write_text(json.dumps(summary, indent=2), encoding="utf-8")

@@ -116,9 +116,10 @@ class Segmenter:
         return block_samples(cloud.xyz, lo, hi, plan, self.seed)
 
     def predict(self, cloud: PointCloud, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                on_batch: Callable[[int], None] | None = None) -> Prediction:
+                on_batch: Callable[[int], None] | None = None, samples: Any = None) -> Prediction:
         """Labels for every point of ``cloud``. ``bounds``: the whole scene's local (lo, hi) when
-        ``cloud`` is a tile of a building (block grid, floor height and room_xyz use them)."""
+        ``cloud`` is a tile of a building (block grid, floor height and room_xyz use them).
+        ``samples``: an iterable of (idx, center) to use instead of the plan's windows / blocks."""
         if not isinstance(cloud, PointCloud):
             raise ParameterError(f"predict needs a PointCloud, got {type(cloud).__name__}")
         ckpt, backend, plan = self.load(self.scene or guess_scene(cloud))
@@ -152,7 +153,7 @@ class Segmenter:
             batch_x.clear()
 
         t0 = time.perf_counter()
-        for idx, center in self.samples(cloud, plan, (lo, hi)):
+        for idx, center in (samples if samples is not None else self.samples(cloud, plan, (lo, hi))):
             local = cloud.xyz[idx]
             fields = {f: cloud.fields[f][idx] for f in plan.features if f in cloud.fields}
             batch_x.append(model_features(plan.features, local - center, fields, local=local, lo=lo, hi=hi,
