@@ -34,9 +34,10 @@ $LI "${SIM_B[@]}" --seed 520 --scenes 4 --stage 0.6 --split train -o "$BLD" >> "
 $LI "${SIM_B[@]}" --seed 600 --scenes 1 --stage 1 --split val -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --seed 700 --scenes 2 --stage 1 --split test -o "$BLD" >> "$WORK/sim_building.log"
 t0=$(date +%s)
-$LI train --data "$BLD" --model robotnet --points 2048 --block-size 2 --block-stride 2 \
+$LI train --data "$BLD" --model robotnet --points 512 --block-size 1 --block-stride 1 \
     --features xyz --features intensity --features room_xyz --intensity-scale 0.01 \
-    --batch-size 8 --epochs 12 --lr 0.003 --out "$WORK/robotnet-building" --no-progress
+    --batch-size 16 --epochs 15 --lr 0.003 --class-weights sqrt-inverse-frequency \
+    --out "$WORK/robotnet-building" --no-progress
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-building/best.safetensors" "$BLD" \
     --name robotnet-building --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh"

@@ -1,0 +1,179 @@
+"""End-to-end segmentation throughput (read → segment → write) and peak memory.
+
+    python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
+        [--dask] [--stream-frames 1000] [--work runs/segment_bench]
+
+Cases, each in a fresh child process so its peak RSS is its own:
+  catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model
+  building   a simulated building of --rooms rooms, the shipped robotnet-building model
+  laz        a synthetic --laz-points LAZ survey (catenary-like, tiled along z) — skipped if 0
+  dask       the catenary case on a 2-worker LocalCluster (same labels as local, checked)
+  stream     --stream-frames frames of the catenary survey through `segment --stream` (latency)
+Prints points/s (median of --repeats runs), peak RSS, and the real-time factor against the
+SICK LMS511 stream (25 Hz x 541 beams = 13,525 points/s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+SICK_POINTS_PER_S = 25 * 541
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _prepare(args: argparse.Namespace) -> dict[str, Path]:
+    from lidarinspect.cli import main
+
+    work = args.work
+    work.mkdir(parents=True, exist_ok=True)
+    cat = work / "cat" / "catenary-s9100.las"
+    if not cat.is_file():
+        main(["simulate", "catenary", "--km", str(args.km), "--seed", "9100", "--split", "test", "-o", str(work / "cat")])
+    bld = work / "bld" / "building-s9100" / "building-s9100.las"
+    if not bld.is_file():
+        main(["simulate", "building", "--seed", "9100", "--rooms", str(args.rooms), "--stage", "1", "--tilt", "20",
+              "--split", "test", "-o", str(work / "bld")])
+    paths = {"catenary": cat, "building": bld}
+    if args.laz_points:
+        laz = work / f"synthetic_{args.laz_points}.laz"
+        if not laz.is_file():
+            _synthetic_laz(cat, laz, args.laz_points)
+        paths["laz"] = laz
+    return paths
+
+
+def _synthetic_laz(template: Path, dest: Path, n: int) -> None:
+    """Repeat the simulated survey along the track (frames shifted) until it holds ``n`` points."""
+    import numpy as np
+
+    from lidarinspect import io
+    from lidarinspect.core import PointCloud
+    from lidarinspect.io.las import LasChunkWriter
+
+    base = io.read(template)
+    span_frames = int(base.fields["frame"].max()) + 1
+    span_z = float(np.ptp(base.xyz[:, 2])) + 0.04
+    written, k = 0, 0
+    with LasChunkWriter(dest, compress=True) as w:
+        while written < n:
+            m = min(len(base), n - written)
+            xyz = base.xyz[:m] + np.array([0.0, 0.0, k * span_z])
+            fields = {"frame": base.fields["frame"][:m] + k * span_frames, "intensity": base.fields["intensity"][:m]}
+            w.write(PointCloud(xyz, fields=fields))
+            written += m
+            k += 1
+
+
+def _child(case: str, path: Path, out: Path, engine: str, frames: int) -> dict:
+    from lidarinspect.segment import Segmenter, segment_file
+
+    seg = Segmenter(threads=None)
+    t0 = time.perf_counter()
+    if case == "stream":
+        from lidarinspect.io.frames import write_frames
+        from lidarinspect.segment.stream import frames_file_source, stream_to_file
+
+        src = next(path.parent.glob("*.frames.npz"))
+        head = out.with_suffix(".frames.npz")
+        rows = []
+        for i, row in frames_file_source(src):
+            rows.append(row)
+            if i + 1 >= frames:
+                break
+        import numpy as np
+
+        from lidarinspect.io.frames import Frames
+
+        joined = Frames(np.concatenate([r.ranges for r in rows]), rows[0].angles, np.concatenate([r.distance for r in rows]))
+        write_frames(joined, head)
+        t0 = time.perf_counter()
+        seg.scene = "catenary"
+        summary = stream_to_file(frames_file_source(head), out, seg)
+        return {"points": summary["points"], "seconds": time.perf_counter() - t0, "latency_ms": summary["latency_ms"],
+                "frames_per_second": summary["frames_per_second"], "rss_mb": _rss_mb()}
+    tiles = None
+    if engine == "dask":
+        from lidarinspect.segment.dask_engine import DaskTiles
+
+        seg.scene = "catenary"
+        tiles = DaskTiles(seg, workers=2)
+        t0 = time.perf_counter()
+    try:
+        summary = segment_file(path, out, seg=seg, engine=tiles)
+    finally:
+        if tiles is not None:
+            tiles.close()
+    acc = summary.get("accuracy") or {}
+    return {"points": summary["points"], "seconds": time.perf_counter() - t0, "rss_mb": _rss_mb(),
+            "miou": acc.get("miou"), "labels_sha": _sha(out)}
+
+
+def _sha(path: Path) -> str:
+    import hashlib
+
+    from lidarinspect import io
+
+    return hashlib.sha256(io.read(path).fields["label"].tobytes()).hexdigest()[:16]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--km", type=float, default=10.0)
+    p.add_argument("--rooms", type=int, default=3)
+    p.add_argument("--laz-points", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--dask", action="store_true")
+    p.add_argument("--stream-frames", type=int, default=1000)
+    p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
+    p.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child:
+        case, path, out, engine, frames = args.child
+        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames))))
+        return
+    paths = _prepare(args)
+    cases = [("catenary", paths["catenary"], "local"), ("building", paths["building"], "local")]
+    if "laz" in paths:
+        cases.append(("laz", paths["laz"], "local"))
+    if args.dask:
+        cases.append(("dask", paths["catenary"], "dask"))
+    cases.append(("stream", paths["catenary"], "local"))
+    rows = []
+    for case, path, engine in cases:
+        runs = []
+        for r in range(1 if case in ("laz", "stream") else args.repeats):
+            out = args.work / f"out_{case}_{r}.laz"
+            res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
+                                  str(out), engine, str(args.stream_frames)], capture_output=True, text=True, check=False)
+            if res.returncode:
+                print(res.stderr[-2000:], file=sys.stderr)
+                raise SystemExit(f"case {case} failed")
+            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        secs = statistics.median(r["seconds"] for r in runs)
+        pts = runs[0]["points"]
+        rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in runs), runs))
+        print(f"{case:<9} {engine:<6} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
+              f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in runs):7.0f} MB"
+              + (f"  mIoU {100 * runs[0]['miou']:.2f} %" if runs[0].get("miou") is not None else "")
+              + (f"  latency/frame median {runs[0]['latency_ms']['median']} ms p95 {runs[0]['latency_ms']['p95']} ms"
+                 f" max {runs[0]['latency_ms']['max']} ms" if "latency_ms" in runs[0] else ""), flush=True)
+    local = next(r for r in rows if r[0] == "catenary")
+    dask = next((r for r in rows if r[0] == "dask"), None)
+    if dask is not None:
+        same = dask[5][0]["labels_sha"] == local[5][0]["labels_sha"]
+        print(f"dask vs local: labels identical: {same}; speed ratio dask/local {local[3] / dask[3]:.2f}")
+    print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km; building {args.rooms} rooms")
+
+
+if __name__ == "__main__":
+    main()
