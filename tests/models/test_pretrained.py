@@ -1,0 +1,102 @@
+"""The pretrained checkpoints shipped in the package: present, loadable, documented, and accurate
+on freshly simulated scenes whose seeds they never saw."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from lidarinspect.cli.evaluate_cmd import dataset_from_contract
+from lidarinspect.cli.main import app
+from lidarinspect.core.errors import ParameterError, ReadError, SchemaMismatch
+from lidarinspect.models.pretrained import (
+    default_pretrained,
+    list_pretrained,
+    load_pretrained,
+    model_card,
+    pretrained_info,
+    resolve_checkpoint,
+)
+from lidarinspect.train.evaluate import evaluate_model
+
+NAMES = [p.name for p in list_pretrained()]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_checkpoint_loads_and_keeps_its_contract(name: str) -> None:
+    info = pretrained_info(name)
+    assert info.path.is_file() and info.card_path.is_file()
+    assert info.path.stat().st_size < 2_000_000  # small enough to ship in the wheel
+    ckpt = load_pretrained(name)
+    contract = ckpt.contract
+    assert ckpt.schema.name == info.default_for and default_pretrained(info.default_for) == name
+    assert contract["pretrained"]["name"] == name
+    test = contract["metrics"]["test"]
+    assert 0.0 < test["miou"] <= 1.0 and [c["name"] for c in test["per_class"]] == ckpt.schema.names
+    model = ckpt.build_model()
+    widths = {"xyz": 3, "room_xyz": 3, "rgb": 3}
+    channels = sum(widths.get(f, 1) for f in ckpt.features)
+    assert ckpt.model_kwargs["in_channels"] == channels
+    x = torch.randn(2, ckpt.points, channels)
+    out = model(x)
+    assert out.shape == (2, ckpt.points, len(ckpt.schema))
+    assert torch.allclose(out.exp().sum(-1), torch.ones(2, ckpt.points), atol=1e-4)  # log-probabilities
+    # the card states the held-out mIoU exactly as the contract holds it
+    card = model_card(name)
+    assert f"{100 * test['miou']:.2f}" in card and name in card
+    for split in ("train", "test"):
+        for scene in contract["data"]["scenes"][split]:
+            assert scene in card
+
+
+def test_unknown_names_and_mismatched_expectations() -> None:
+    with pytest.raises(ParameterError, match="robotnet-catenary"):
+        pretrained_info("robotnet-catenery")
+    with pytest.raises(ParameterError, match="no pretrained model for schema"):
+        default_pretrained("nonexistent")
+    with pytest.raises(SchemaMismatch):
+        load_pretrained("robotnet-catenary", expect_schema="s3dis")
+    with pytest.raises(ReadError):
+        resolve_checkpoint("missing/robotnet.safetensors")
+    assert resolve_checkpoint("robotnet-catenary").model_name == "robotnet"
+
+
+def test_models_command_lists_the_pretrained_checkpoints_and_cards() -> None:
+    result = CliRunner().invoke(app, ["models", "--pretrained"], env={"COLUMNS": "250"})
+    assert result.exit_code == 0, result.output
+    for name in NAMES:
+        assert name in result.output
+        miou = load_pretrained(name).contract["metrics"]["test"]["miou"]
+        assert f"{100 * miou:.2f} %" in result.output
+    result = CliRunner().invoke(app, ["models", "--card", "robotnet-catenary"])
+    assert result.exit_code == 0 and result.output.startswith("# Model card: `robotnet-catenary`")
+    result = CliRunner().invoke(app, ["models", "--card", "nope"])
+    assert isinstance(result.exception, ParameterError)
+
+
+def _fresh_survey(tmp_path, kind: str, seed: int, *extra: str) -> None:
+    args = ["simulate", kind, "--seed", str(seed), "--split", "test", "-o", str(tmp_path), *extra]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+
+
+@pytest.mark.parametrize(("name", "kind", "seed", "extra", "floor"), [
+    ("robotnet-catenary", "catenary", 987_654, ("--km", "0.2"), 0.70),
+    ("robotnet-building", "building", 987_654, ("--rooms", "1", "--stage", "1", "--tilt", "20"), 0.35),
+])
+def test_pretrained_model_segments_an_unseen_scene(tmp_path, name, kind, seed, extra, floor) -> None:
+    ckpt = load_pretrained(name)
+    seen = {s for ids in ckpt.contract["data"]["scenes"].values() for s in ids}
+    assert not any(re.search(rf"-s{seed}$", s) for s in seen)
+    _fresh_survey(tmp_path, kind, seed, *extra)
+    dataset = dataset_from_contract(tmp_path, "test", ckpt.contract)
+    torch.manual_seed(0)
+    report = evaluate_model(ckpt.build_model(), dataset, 16, "cpu", schema=ckpt.schema)
+    assert report["points_scored"] > 0
+    total = int(np.asarray(report["matrix"]).sum())
+    assert total == report["points_scored"]
+    assert report["miou"] >= floor, report["per_class"]

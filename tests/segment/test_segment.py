@@ -1,0 +1,206 @@
+"""Segmenting surveys with the shipped models: one label per point, independent of chunking,
+tile order and offsets; typed errors and no partial output on bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from lidarinspect import io
+from lidarinspect.cli.main import app
+from lidarinspect.core import PointCloud
+from lidarinspect.core.errors import ParameterError, ReadError
+from lidarinspect.segment import Segmenter, guess_scene, label_stream, segment_file
+
+
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory):
+    """A fresh 150 m catenary survey (seed never trained on) as LAS, and its cloud."""
+    folder = tmp_path_factory.mktemp("survey")
+    result = CliRunner().invoke(app, ["simulate", "catenary", "--km", "0.15", "--seed", "424242", "-o", str(folder)])
+    assert result.exit_code == 0, result.output
+    path = folder / "catenary-s424242.las"
+    return path, io.read(path)
+
+
+@pytest.fixture(scope="module")
+def seg():
+    return Segmenter(model="robotnet-catenary", batch_size=32)
+
+
+def test_every_point_gets_one_label_and_chunking_does_not_matter(tmp_path, survey, seg):
+    path, cloud = survey
+    a = segment_file(path, tmp_path / "a.las", seg=seg, chunk_size=1_000_000)
+    b = segment_file(path, tmp_path / "b.laz", seg=seg, chunk_size=4_321)
+    la, lb = io.read(tmp_path / "a.las"), io.read(tmp_path / "b.laz")
+    assert len(la) == len(lb) == len(cloud) == a["points"]
+    assert la.fields["label"].max() < 8 and a["unlabelled"] == 0
+    assert np.array_equal(la.fields["label"], lb.fields["label"])
+    assert np.allclose(la.points, cloud.points, atol=1e-3)  # same points, same order
+    assert np.array_equal(la.fields["frame"], cloud.fields["frame"])
+    assert la.schema.name == "catenary" and "classification" in la.fields  # ASPRS-mapped too
+    assert sum(c["points"] for c in a["classes"]) == len(cloud)
+    assert a["accuracy"]["miou"] > 0.6 and a["accuracy"]["points_scored"] == len(cloud)
+    summary = json.loads((tmp_path / "a.las.json").read_text())
+    assert summary["model"]["name"] == "robotnet" and summary["backend"] == "torch"
+    assert summary["points_per_second"] > 0 and b["accuracy"] == a["accuracy"]
+
+
+def test_tile_order_does_not_matter(survey, seg):
+    _, cloud = survey
+    frames = cloud.fields["frame"]
+    width = seg.load("catenary")[2].frames_per_window
+    order = np.argsort(-(frames // (2 * width)), kind="stable")  # the tiles of 2 windows, last first
+    shuffled = cloud[order]
+    assert len(np.unique(frames // (2 * width))) >= 5
+    forward, _, _ = label_stream([cloud[i:i + 5000] for i in range(0, len(cloud), 5000)], seg, "catenary")
+    backward, _, _ = label_stream([shuffled[i:i + 3000] for i in range(0, len(cloud), 3000)], seg, "catenary",
+                                  tile_windows=2)
+    assert np.array_equal(backward, forward[order])
+
+
+def test_a_survey_far_from_the_origin_gets_the_same_labels(tmp_path, survey, seg):
+    path, cloud = survey
+    far = PointCloud(cloud.xyz, cloud.offset + np.array([1e6, 2e6, 1e6]), fields=cloud.fields, schema=cloud.schema)
+    io.write(far, tmp_path / "far.las")
+    near = segment_file(path, tmp_path / "near.las", seg=seg)
+    moved = segment_file(tmp_path / "far.las", tmp_path / "far_out.las", seg=seg)
+    a, b = io.read(tmp_path / "near.las"), io.read(tmp_path / "far_out.las")
+    assert np.array_equal(a.fields["label"], b.fields["label"])
+    assert np.abs(b.points - a.points - [1e6, 2e6, 1e6]).max() < 2e-3
+    assert near["accuracy"] == moved["accuracy"]
+
+
+def test_a_building_is_labelled_with_the_indoor_model(tmp_path):
+    result = CliRunner().invoke(app, ["simulate", "building", "--seed", "424242", "--rooms", "1", "--stage", "1",
+                                      "--tilt", "20", "-o", str(tmp_path / "b")])
+    assert result.exit_code == 0, result.output
+    src = tmp_path / "b" / "building-s424242" / "building-s424242.las"
+    cloud = io.read(src)
+    assert guess_scene(cloud) == "building"
+    summary = segment_file(src, tmp_path / "b.las", seg=Segmenter(), chunk_size=100_000)
+    out = io.read(tmp_path / "b.las")
+    assert len(out) == len(cloud) and out.fields["label"].max() < 13 and summary["scene"] == "building"
+    assert out.schema.name == "s3dis" and summary["accuracy"]["overall_accuracy"] > 0.5
+
+
+def test_bad_inputs_raise_typed_errors_and_leave_no_output(tmp_path, survey, seg):
+    path, _ = survey
+    data = path.read_bytes()
+    broken = tmp_path / "broken.las"
+    broken.write_bytes(data[: len(data) // 2])  # a truncated tile
+    with pytest.raises(ReadError, match="broken.las"):
+        segment_file(broken, tmp_path / "out.las", seg=seg, chunk_size=2000)
+    assert not (tmp_path / "out.las").exists() and not (tmp_path / "out.las.json").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["broken.las"]
+    with pytest.raises(ParameterError, match="scene"):
+        Segmenter(scene="tunnel")
+    with pytest.raises(ParameterError):
+        Segmenter(batch_size=0)
+    result = CliRunner().invoke(app, ["segment", str(tmp_path / "missing.las")])
+    assert isinstance(result.exception, ReadError) and "missing.las" in str(result.exception)
+
+
+def test_segment_command_prints_the_summary(tmp_path, survey):
+    path, cloud = survey
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "o.laz"), "--no-progress"],
+                                env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert "contact wire" in result.output and "points/s" in result.output and "mIoU" in result.output
+    assert len(io.read(tmp_path / "o.laz")) == len(cloud)
+
+
+def test_dask_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, seg):
+    from lidarinspect.segment.dask_engine import DaskTiles, TileError
+
+    path, _ = survey
+    local = segment_file(path, tmp_path / "local.las", seg=seg, tile_windows=4)
+    with DaskTiles(seg, workers=2) as engine:
+        dist = segment_file(path, tmp_path / "dask.las", seg=seg, tile_windows=4, engine=engine)
+        assert dist["engine"] == "dask"
+        engine.settings = {**engine.settings, "model": str(tmp_path / "gone.safetensors")}  # every task fails
+        with pytest.raises(TileError, match="tile 0 failed .* 2 retries"):
+            segment_file(path, tmp_path / "bad.las", seg=seg, tile_windows=4, engine=engine)
+    a, b = io.read(tmp_path / "local.las"), io.read(tmp_path / "dask.las")
+    assert np.array_equal(a.fields["label"], b.fields["label"]) and local["accuracy"] == dist["accuracy"]
+    assert not (tmp_path / "bad.las").exists() and not (tmp_path / "bad.las.json").exists()
+
+
+def _frames_head(folder, n):
+    from lidarinspect.io.frames import Frames, read_frames_raw
+
+    f = read_frames_raw(next(folder.glob("*.frames.npz")))
+    cut = (lambda a: None if a is None else a[:n])  # noqa: E731
+    angles = f.angles if f.angles.ndim == 1 else f.angles[:n]
+    return Frames(f.ranges[:n], angles, f.distance[:n], cut(f.timestamp), cut(f.intensity), cut(f.label),
+                  cut(f.element_id), f.schema)
+
+
+def test_streaming_from_a_socket_labels_every_frame_and_stops_cleanly(tmp_path, survey, seg):
+    import socket
+    import threading
+
+    from lidarinspect.io.sick import format_telegram, frames_to_telegrams
+    from lidarinspect.segment.stream import socket_source, stream_to_file
+
+    path, _ = survey
+    frames = _frames_head(path.parent, 160)
+    payload = b"".join(format_telegram(t) for t in frames_to_telegrams(frames))
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def serve():
+        conn, _ = server.accept()
+        for i in range(0, len(payload), 4096):  # arbitrary packet boundaries
+            conn.sendall(payload[i:i + 4096])
+        conn.sendall(b"\x02sSN LMDscandata 1 1")  # a telegram cut short by the disconnect
+        conn.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    summary = stream_to_file(socket_source("127.0.0.1", port, speed=1.0), tmp_path / "live.las", seg, emit_every=4)
+    thread.join(5)
+    server.close()
+    assert summary["frames"] == 160
+    out = io.read(tmp_path / "live.las")
+    valid = np.isfinite(frames.ranges).sum()
+    assert len(out) == summary["points"] == valid
+    assert sorted(np.unique(out.fields["frame"]).tolist()) == sorted(
+        {i for i in range(160) if np.isfinite(frames.ranges[i]).any()})
+    assert out.fields["label"].max() < 8 and summary["latency_ms"]["max"] > 0
+    # the travel of frame i is 1 m/s x its time stamp, as eq. 7 wants
+    z = out.points[:, 2]
+    assert z.min() >= -1e-6 and z.max() == pytest.approx(frames.timestamp[159] - frames.timestamp[0], abs=0.01)
+
+
+def test_streaming_a_frames_file_with_the_command(tmp_path, survey):
+    from lidarinspect.io.frames import write_frames
+
+    path, _ = survey
+    frames = _frames_head(path.parent, 120)
+    write_frames(frames, tmp_path / "head.frames.npz")
+    result = CliRunner().invoke(app, ["segment", "--stream", str(tmp_path / "head.frames.npz"),
+                                      "-o", str(tmp_path / "head.laz")])
+    assert result.exit_code == 0, result.output
+    assert "120 frames" in result.output and "latency per frame" in result.output
+    summary = json.loads((tmp_path / "head.laz.json").read_text())
+    assert summary["frames"] == 120 and len(io.read(tmp_path / "head.laz")) == summary["points"]
+
+
+@pytest.mark.parametrize("ext", ["las", "bag"])
+def test_a_laserscan_bag_in_gives_a_labelled_las_or_bag_out(tmp_path, survey, seg, ext):
+    from lidarinspect.io._bag_write import write_laserscan_bag
+
+    path, _ = survey
+    frames = _frames_head(path.parent, 200)
+    write_laserscan_bag(frames, tmp_path / "run.bag")
+    summary = segment_file(tmp_path / "run.bag", tmp_path / f"out.{ext}", seg=seg)
+    out = io.read(tmp_path / f"out.{ext}")
+    assert summary["scene"] == "catenary" and len(out) == np.isfinite(frames.ranges).sum() == summary["points"]
+    assert out.fields["label"].max() < 8 and summary["unlabelled"] == 0
+    assert np.array_equal(np.unique(out.fields["frame"]), np.flatnonzero(np.isfinite(frames.ranges).any(axis=1)))
