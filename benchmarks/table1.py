@@ -17,6 +17,7 @@ It takes long: it is a benchmark, not a test.
 from __future__ import annotations
 
 import argparse
+import csv
 import time
 from pathlib import Path
 
@@ -49,6 +50,17 @@ def ensure_data(folder: Path, scenes: int, km: float, seed0: int) -> None:
         seed += n
 
 
+def _finished(run: Path, epochs: int) -> tuple[Path, int, float] | None:
+    """(best checkpoint, epochs, seconds) of a finished run in ``run``, or None."""
+    log, best = run / "log.csv", run / "best.safetensors"
+    if not (log.is_file() and best.is_file()):
+        return None
+    rows = list(csv.DictReader(log.open()))
+    if len(rows) < epochs:
+        return None
+    return best, len(rows), sum(float(r["seconds"]) for r in rows)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", type=Path, required=True)
@@ -67,6 +79,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-batches-per-epoch", type=int, default=None)
     p.add_argument("--out", type=Path, default=Path("runs/table1"))
+    p.add_argument("--reuse", action="store_true", help="a model whose OUT/NAME/log.csv already holds --epochs epochs "
+                   "is not retrained: its best checkpoint is evaluated and its logged epoch seconds are the budget")
     args = p.parse_args()
 
     ensure_data(args.data, args.scenes, args.km, args.seed0)
@@ -79,14 +93,18 @@ def main() -> None:
             adaptive_windows=not args.fixed_windows, class_weights=args.class_weights, batch_size=args.batch_size, epochs=args.epochs, lr=args.lr, seed=args.seed,
             max_batches_per_epoch=args.max_batches_per_epoch, out=str(args.out / name), progress=False,
         )
-        t0 = time.perf_counter()
-        res = fit(cfg)
-        train_s = time.perf_counter() - t0
-        ckpt = load_checkpoint(res.best)
+        done = _finished(args.out / name, args.epochs) if args.reuse else None
+        if done is not None:
+            best, epochs, train_s = done
+        else:
+            t0 = time.perf_counter()
+            res = fit(cfg)
+            best, epochs, train_s = res.best, res.epoch, time.perf_counter() - t0
+        ckpt = load_checkpoint(best)
         dataset = dataset_from_contract(args.data, "test", dict(ckpt.contract))
         results[name] = evaluate_model(ckpt.build_model(), dataset, batch_size=args.batch_size, schema="catenary")
-        budget[name] = (res.epoch, train_s)
-        print(f"{name}: trained {res.epoch} epochs in {train_s / 60:.1f} min; test mIoU {100 * results[name]['miou']:.2f}", flush=True)
+        budget[name] = (epochs, train_s)
+        print(f"{name}: trained {epochs} epochs in {train_s / 60:.1f} min; test mIoU {100 * results[name]['miou']:.2f}", flush=True)
 
     print()
     print(table1_markdown(results, "catenary"))
