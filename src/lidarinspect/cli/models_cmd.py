@@ -20,18 +20,19 @@ def _pretrained_table(console: Any) -> None:
     from ..models.pretrained import list_pretrained
 
     table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)")
-    for col in ("name", "task", "model", "classes", "features", "points", "held-out mIoU", "size"):
-        table.add_column(col, justify="right" if col in ("points", "held-out mIoU", "size") else "left")
+    for col in ("name", "model", "classes", "features", "points", "test mIoU", "size", "task"):
+        table.add_column(col, justify="right" if col in ("points", "test mIoU", "size") else "left",
+                         no_wrap=col in ("name", "test mIoU"))
     for info in list_pretrained():
         if not info.path.is_file():
-            table.add_row(info.name, info.task, "[red]missing from this installation[/red]", "", "", "", "", "")
+            table.add_row(info.name, "[red]missing from this installation[/red]", "", "", "", "", "", info.task)
             continue
         c = info.contract()
         test = (c.get("metrics") or {}).get("test") or {}
         miou = f"{100 * test['miou']:.2f} %" if isinstance(test.get("miou"), (int, float)) else "-"
-        table.add_row(info.name, info.task, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
-                      ",".join(c["features"]), str(c["points_per_sample"]), miou,
-                      f"{info.path.stat().st_size / 1024:.0f} KiB")
+        table.add_row(info.name, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
+                      ", ".join(c["features"]), str(c["points_per_sample"]), miou,
+                      f"{info.path.stat().st_size / 1024:.0f} KiB", info.task)
     console.print(table)
 
 
