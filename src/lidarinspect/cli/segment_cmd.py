@@ -23,7 +23,7 @@ def segment(
     model: Annotated[str, typer.Option(help="'auto' (the shipped model for the scene), a pretrained name or a checkpoint.")] = "auto",
     format: Annotated[str | None, typer.Option("--format", help="Output format extension (default: the input's).")] = None,
     backend: Annotated[str, typer.Option(help="Inference backend (torch).")] = "torch",
-    batch_size: Annotated[int, typer.Option(help="Samples per forward pass.")] = 32,
+    batch_size: Annotated[int, typer.Option(help="Samples per forward pass (8 is fastest on a CPU).")] = 8,
     chunk_size: Annotated[int, typer.Option(help="Points read per chunk (bounded memory).")] = 1_000_000,
     threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the sampling (same seed, same labels).")] = 0,

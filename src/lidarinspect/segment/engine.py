@@ -73,7 +73,7 @@ class Segmenter:
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
-                 batch_size: int = 32, seed: int = 0, threads: int | None = None,
+                 batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
