@@ -20,10 +20,6 @@ from ..core.errors import ParameterError, ReadError, SchemaMismatch
 
 __all__ = ["evaluate", "dataset_from_contract", "contract_schema"]
 
-_WINDOWS = ("windows", "CatenaryWindows", "catenary")
-_BLOCKS = ("blocks", "RoomBlocks", "building", "s3dis")
-
-
 def contract_schema(contract: dict[str, Any]) -> Any:
     """The ClassSchema of a contract (``schema`` is a ClassSchema dict or a name), or None."""
     from ..core.schema import ClassSchema, get_schema
@@ -37,20 +33,6 @@ def contract_schema(contract: dict[str, Any]) -> Any:
 def _model_name(contract: dict[str, Any]) -> str:
     model = contract.get("model")
     return str(model.get("name", "model")) if isinstance(model, dict) else str(model or "model")
-
-
-def _dataset_kind(contract: dict[str, Any]) -> str:
-    norm = contract.get("normalization") or {}
-    data = contract.get("data") or {}
-    schema = contract_schema(contract)
-    for value in (norm.get("dataset"), data.get("dataset"), contract.get("dataset"),
-                  schema.name if schema is not None else None):
-        if value in _WINDOWS:
-            return "windows"
-        if value in _BLOCKS:
-            return "blocks"
-    raise ParameterError("the checkpoint contract does not say which dataset it was trained on "
-                         "(normalization.dataset / schema); cannot rebuild the samples")
 
 
 def _folder_manifest() -> Any:
@@ -80,32 +62,20 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     """The evaluation dataset (no augmentation) matching a checkpoint contract."""
     from ..core.schema import get_schema
     from ..data import CatenaryWindows, RoomBlocks
+    from ..segment import SamplingPlan
 
     source = _open_source(Path(data), contract)
     want = contract_schema(contract)
     if want is not None and get_schema(source.schema).names != want.names:
         raise SchemaMismatch(f"the model was trained on schema '{want.name}' ({', '.join(want.names)}) "
                              f"but this dataset uses '{source.schema}'", data)
-    norm = contract.get("normalization") or {}
-    common: dict[str, Any] = {"augment": None, "cover": True}
-    points = contract.get("points_per_sample", contract.get("points"))
-    if points is not None:
-        common["points"] = int(points)
-    if contract.get("features") is not None:
-        common["features"] = tuple(contract["features"])
-    if norm.get("intensity_scale") is not None:
-        common["intensity_scale"] = float(norm["intensity_scale"])
-    if _dataset_kind(contract) == "windows":
-        recenter = {"centroid": "centroid", "window centroid": "centroid", "travel": "travel"}.get(
-            norm.get("recenter", "centroid"))
-        if recenter is None:
-            raise ParameterError(f"the checkpoint's normalization.recenter {norm.get('recenter')!r} is not "
-                                 "'centroid' or 'travel'; it was not written by this version of lidarinspect")
-        return CatenaryWindows(source, split, frames_per_window=int(norm.get("frames_per_window", 8)),
-                               stride=norm.get("stride"), recenter=recenter,
-                               adaptive=bool(norm.get("adaptive", False)), **common)
-    return RoomBlocks(source, split, block_size=float(norm.get("block_size", 1.0)),
-                      stride=float(norm.get("stride", 0.5)), **common)
+    plan = SamplingPlan.from_contract(contract)  # the same reading of the contract as `segment`
+    common: dict[str, Any] = {"augment": None, "cover": True, "points": plan.points, "features": plan.features,
+                              "intensity_scale": plan.intensity_scale}
+    if plan.kind == "windows":
+        return CatenaryWindows(source, split, frames_per_window=plan.frames_per_window, stride=int(plan.stride),
+                               recenter=plan.recenter, adaptive=plan.adaptive, **common)
+    return RoomBlocks(source, split, block_size=plan.block_size, stride=plan.stride, **common)
 
 
 def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:

@@ -6,7 +6,8 @@
 Imports ``core``, ``io``, ``preprocess``, ``models`` and ``deploy``.
 """
 
+from ._plan import SamplingPlan
 from .engine import SCENES, Prediction, Segmenter, guess_scene
 from .files import label_stream, segment_file, summary_of
 
-__all__ = ["SCENES", "Prediction", "Segmenter", "guess_scene", "label_stream", "segment_file", "summary_of"]
+__all__ = ["SCENES", "Prediction", "SamplingPlan", "Segmenter", "guess_scene", "label_stream", "segment_file", "summary_of"]

@@ -13,6 +13,7 @@ Buildings are labelled whole (their scene bounds decide the block grid).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import time
@@ -183,17 +184,19 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
         raise ParameterError(f"chunk_size must be >= 1, got {chunk_size}")
     dest = _output_path(src, Path(out) if out is not None else None, format, many)
     t0 = time.perf_counter()
-    first = next(iter(io.read_chunks(src, min(chunk_size, 200_000))), None)
+    chunks = io.read_chunks(src, chunk_size)
+    first = next(chunks, None)  # the scene is guessed from the first chunk of the one reading pass
     if first is None or len(first) == 0:
         raise ParameterError(f"{src}: the file holds no points")
     scene = scene or seg.scene or guess_scene(first)
     ckpt, backend, plan = seg.load(scene)
     truth_field = "label" if "label" in first.fields else None
     if plan.kind == "windows":
-        labels, secs, samples = label_stream(io.read_chunks(src, chunk_size), seg, scene, tile_windows, on_points,
+        labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows, on_points,
                                              engine=engine)
     else:
-        cloud = io.read(src)
+        rest = list(chunks)
+        cloud = PointCloud.concat([first, *rest]) if rest else first
         pred = seg.predict(cloud)
         labels, secs, samples = pred.labels, pred.seconds, pred.samples
         if on_points is not None:
