@@ -129,7 +129,13 @@ def test_factored_edge_convolution_equals_the_literal_one(net):
     delta = xyz[torch.arange(2)[:, None, None], idx] - xyz[:, :, None]
     feats = torch.rand(2, 100, 64)
     for blk, f in ((net.block1, xyz), (net.block2, feats), (net.block3, feats)):
-        assert torch.allclose(blk.edge_features(f, delta, idx), blk.edge_features_direct(f, delta, idx), atol=1e-5)
+        edge = blk.edge_features(f, xyz, idx)
+        assert torch.allclose(edge, blk.edge_features_direct(f, xyz, idx), atol=1e-5)
+        weights = blk.local.weights(xyz, idx)
+        assert torch.allclose(weights, blk.local.weights_direct(delta), atol=1e-5)
+        literal = torch.cat([(blk.local.weights_direct(delta) * blk.edge_features_direct(f, xyz, idx)).sum(2), f], -1)
+        assert torch.allclose(blk.aggregate(f, xyz, idx), literal, atol=1e-4)
+        assert torch.allclose(blk.local(edge, xyz, idx, f), literal, atol=1e-4)
 
 
 def test_small_clouds_and_options():

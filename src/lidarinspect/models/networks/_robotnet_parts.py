@@ -21,7 +21,7 @@ from torch import nn
 
 from ..ops import gather
 
-__all__ = ["pointwise", "window_conv", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
+__all__ = ["pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
 
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
@@ -35,17 +35,27 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
     The window is the distance-ordered sequence point, 1st neighbour, …, (K-1)th neighbour, so the
     convolution slides along an order the point set defines, not along the storage order of the
     points (which a point set does not have). One output per point, no padding. A dense
-    convolution is the matrix product of the flattened window with the flattened kernel; a depthwise
-    one runs as a grouped ``conv1d`` on the (B·N, C, K) windows.
+    convolution applies each kernel tap to every point and sums tap j's result at neighbour j; a
+    depthwise one is the window times the (K, C) kernel, summed over K.
 
     Shapes: x (B, N, C), idx (B, N, k ≥ K) → (B, N, C_out).
     """
     kk, c_out = conv.kernel_size[0], conv.out_channels
     if conv.groups == 1:
+        # Σ_j W_j·x_{nbr_j} = Σ_j (W_j·x)_{nbr_j}: every point meets each of the K kernel taps once
+        # (one (K·C_out, C) matrix product, the same MACs), then rank j's output is gathered from
+        # neighbour j — C_out-wide rows instead of the (B, N, K, C) window
         b, n, c = x.shape
-        win = gather(x, idx[..., :kk])  # (B, N, K, C)
-        weight = conv.weight.permute(0, 2, 1).reshape(c_out, kk * c)  # (C_out, K·C)
-        return F.linear(win.reshape(b, n, kk * c), weight, conv.bias)
+        taps = F.linear(x, conv.weight.permute(2, 0, 1).reshape(kk * c_out, c))  # (B, N, K·C_out)
+        rows = taps.reshape(b * n * kk, c_out)
+        offsets = (torch.arange(b, device=idx.device, dtype=idx.dtype) * n).reshape(b, 1, 1)
+        tap = torch.arange(kk, device=idx.device, dtype=idx.dtype)
+        pick = (idx[..., :kk] + offsets) * kk + tap  # row of (neighbour j, tap j), (B, N, K)
+        out = rows.index_select(0, pick[..., 0].reshape(-1))
+        for j in range(1, kk):
+            out = out + rows.index_select(0, pick[..., j].reshape(-1))
+        out = out.reshape(b, n, c_out)
+        return out + conv.bias if conv.bias is not None else out
     if conv.groups != conv.in_channels:
         raise ValueError("window_conv supports dense or depthwise (groups = in_channels) convolutions")
     if c_out != conv.in_channels:
@@ -55,10 +65,10 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         b, n, c = x.shape
         m = c_out // c
         x = x.unsqueeze(-1).expand(b, n, c, m).reshape(b, n, c * m)  # repeat_interleave
-    b, n, c = x.shape
-    win = gather(x, idx[..., :kk]).reshape(b * n, kk, c).transpose(1, 2)  # (B·N, C, K)
-    out = F.conv1d(win, conv.weight, conv.bias, groups=c_out)  # (B·N, C_out, 1)
-    return out.reshape(b, n, c_out)
+    out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
+    for j in range(1, kk):
+        out = out + gather(x, idx[..., j]) * conv.weight[:, 0, j]
+    return out + conv.bias if conv.bias is not None else out
 
 
 class CAttention(nn.Module):
@@ -136,23 +146,42 @@ class DPModule(nn.Module):
         return F.relu(window_conv(self.pointwise, x, idx))
 
 
+def pair_difference(per_point: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``per_point[j] − per_point[i]`` for every (centre i, neighbour j) pair.
+
+    A kernel-1 convolution W of a coordinate difference is linear, so ``W·(x_j − x_i) =
+    (W·x)_j − (W·x)_i``: project each point once, then gather and subtract, instead of projecting
+    the N·k differences. Shapes: per_point (B, N, C), idx (B, N, k) → (B, N, k, C).
+    """
+    return gather(per_point, idx) - per_point.unsqueeze(2)
+
+
 class LocalFeature(nn.Module):
     """The local feature module: weights from coordinate differences, summed over neighbours.
 
     A kernel-1 1D convolution (+ ReLU) turns each coordinate difference (3) into a "new coordinate
     difference" of ``channels`` values; it multiplies the neighbour's features channel by channel;
     the products are summed over the k neighbours and concatenated with the centre's own features.
+    The convolution of the differences is evaluated per point (:func:`pair_difference`).
 
-    Shapes: h (B, N, k, C), delta (B, N, k, 3), centre (B, N, C_c) → (B, N, C + C_c).
+    Shapes: h (B, N, k, C), xyz (B, N, 3), idx (B, N, k), centre (B, N, C_c) → (B, N, C + C_c).
     """
 
     def __init__(self, channels: int) -> None:
         super().__init__()
         self.delta_conv = nn.Conv1d(3, channels, 1)
 
-    def forward(self, h: torch.Tensor, delta: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
-        w = F.relu(pointwise(self.delta_conv, delta))
-        return torch.cat([(w * h).sum(2), centre], -1)
+    def weights(self, xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """ReLU(delta_conv(x_j − x_i)). Shapes: → (B, N, k, C)."""
+        w = self.delta_conv.weight.reshape(self.delta_conv.out_channels, 3)
+        return F.relu(pair_difference(F.linear(xyz, w), idx) + self.delta_conv.bias)
+
+    def weights_direct(self, delta: torch.Tensor) -> torch.Tensor:
+        """The same as :meth:`weights`, computed literally on the differences (B, N, k, 3)."""
+        return F.relu(pointwise(self.delta_conv, delta))
+
+    def forward(self, h: torch.Tensor, xyz: torch.Tensor, idx: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
+        return torch.cat([(self.weights(xyz, idx) * h).sum(2), centre], -1)
 
 
 class Block(nn.Module):
@@ -161,14 +190,14 @@ class Block(nn.Module):
     Layer 1 is a kernel-1 2D convolution (+ ReLU) over each (centre, neighbour) pair of
     ``[coordinate difference; neighbour's features]``. Layer 3 is a kernel-1 1D convolution (+ ReLU)
     (Block1, Block3) or, with ``dp=True``, a DP module whose depthwise depth is the width of its input
-    (``width + in_channels`` = 128 for Block2). Shapes: feats (B, N, C_in), delta (B, N, k, 3),
+    (``width + in_channels`` = 128 for Block2). Shapes: feats (B, N, C_in), xyz (B, N, 3),
     idx (B, N, k) → (B, N, width).
 
     The 2D convolution is evaluated in factored form: for a kernel-1 convolution W = [W_Δ | W_f],
-    ``W·[Δ_ij; f_j] + b = W_Δ·Δ_ij + b + (W_f·f)_j``, so W_f runs once per point and its result is
-    gathered for the neighbours (as in EdgeConv implementations). The result is the same (up to
-    float rounding: :meth:`edge_features_direct` is the literal form); the cost drops from
-    N·k·(3 + C_in)·64 to N·C_in·64 + N·k·3·64 multiply-accumulates.
+    ``W·[x_j − x_i; f_j] + b = (W_Δ·x + W_f·f)_j − (W_Δ·x)_i + b``, so both parts run once per
+    point and are gathered for the neighbours (as in EdgeConv implementations). The result is the
+    same (up to float rounding: :meth:`edge_features_direct` is the literal form); the cost drops
+    from N·k·(3 + C_in)·64 to N·(3 + C_in)·64 multiply-accumulates.
     """
 
     def __init__(self, in_channels: int, width: int = 64, dp: bool = False) -> None:
@@ -179,19 +208,42 @@ class Block(nn.Module):
         self.third: nn.Module = DPModule(mixed, mixed, width) if dp else nn.Conv1d(mixed, width, 1)
         self.dp = dp
 
-    def edge_features(self, feats: torch.Tensor, delta: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        """ReLU(2D convolution of [Δ; f_j]), factored. Shapes: → (B, N, k, width)."""
+    def edge_features(self, feats: torch.Tensor, xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """ReLU(2D convolution of [x_j − x_i; f_j]), factored. Shapes: → (B, N, k, width)."""
         w = self.edge_conv.weight.reshape(self.edge_conv.out_channels, -1)
-        per_point = F.linear(feats, w[:, 3:])  # (B, N, width)
-        return F.relu(F.linear(delta, w[:, :3], self.edge_conv.bias) + gather(per_point, idx))
+        moved = F.linear(xyz, w[:, :3])  # (B, N, width): W_Δ·x
+        neighbour = F.linear(feats, w[:, 3:], self.edge_conv.bias) + moved  # W_Δ·x + W_f·f + b
+        return F.relu(gather(neighbour, idx) - moved.unsqueeze(2))
 
-    def edge_features_direct(self, feats: torch.Tensor, delta: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    def edge_features_direct(self, feats: torch.Tensor, xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         """The same as :meth:`edge_features`, computed literally on the gathered pairs."""
+        delta = gather(xyz, idx) - xyz.unsqueeze(2)
         return F.relu(pointwise(self.edge_conv, torch.cat([delta, gather(feats, idx)], -1)))
 
-    def forward(self, feats: torch.Tensor, delta: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        h = self.edge_features(feats, delta, idx)
-        mixed = self.local(h, delta, feats)
+    def aggregate(self, feats: torch.Tensor, xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The local feature module's output, ``[Σ_j w_ij · h_ij; f_i]``, one neighbour rank at a time.
+
+        Equal to ``self.local(self.edge_features(...), xyz, idx, feats)``, but it never holds the
+        (B, N, k, width) pair tensors: each rank j adds ``ReLU(edge_j) · ReLU(weight_j)``, computed
+        from (B, N, width) per-point projections that stay in cache (~2× faster on CPU, and the
+        peak memory of a forward drops by the two pair tensors). Shapes: → (B, N, width + C_in).
+        """
+        width = self.edge_conv.out_channels
+        we = self.edge_conv.weight.reshape(width, -1)
+        wd = self.local.delta_conv.weight.reshape(width, 3)
+        moved = F.linear(xyz, torch.cat([we[:, :3], wd]))  # [W_Δ·x; W_d·x], (B, N, 2·width)
+        # neighbour side [W_Δ·x + W_f·f + b; W_d·x], centre side [W_Δ·x; W_d·x − b_d]: then
+        # ReLU(neighbour_j − centre_i) is [edge feature; weight] of the pair (i, j)
+        neighbour = moved + F.pad(F.linear(feats, we[:, 3:], self.edge_conv.bias), (0, width))
+        centre = moved - F.pad(self.local.delta_conv.bias, (width, 0))
+        total = torch.zeros_like(moved[..., :width])
+        for j in range(idx.shape[-1]):
+            pair = gather(neighbour, idx[..., j]).sub_(centre).relu_()  # (B, N, 2·width)
+            total = total.addcmul_(pair[..., :width], pair[..., width:])
+        return torch.cat([total, feats], -1)
+
+    def forward(self, feats: torch.Tensor, xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        mixed = self.aggregate(feats, xyz, idx)
         if self.dp:
             return self.third(mixed, idx)
         return F.relu(pointwise(self.third, mixed))

@@ -94,7 +94,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ...core.errors import ParameterError
-from ..ops import gather, knn
+from ..ops import knn
 from ..registry import register_model
 from ._robotnet_parts import Attention, Block, DPModule, pointwise
 
@@ -147,11 +147,9 @@ class RobotNet(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         xyz = points[..., :3].contiguous()
         idx = self.neighbours(xyz)
-        delta = gather(xyz, idx) - xyz.unsqueeze(2)  # (B, N, k, 3)
-
-        a1 = self.attention1(self.block1(points, delta, idx), idx)  # (B, N, 64)
-        a2 = self.attention2(self.block2(a1, delta, idx), idx)
-        a3 = self.attention3(self.block3(a2, delta, idx), idx)
+        a1 = self.attention1(self.block1(points, xyz, idx), idx)  # (B, N, 64)
+        a2 = self.attention2(self.block2(a1, xyz, idx), idx)
+        a3 = self.attention3(self.block3(a2, xyz, idx), idx)
 
         fused = torch.cat([a1, a2, a3], -1)  # (B, N, 192)
         glob = F.relu(pointwise(self.global_conv, fused)).max(1, keepdim=True).values  # (B, 1, 64)
