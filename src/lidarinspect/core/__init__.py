@@ -4,6 +4,7 @@ from .errors import (
     LidarInspectError,
     MissingDependency,
     MissingField,
+    MissingTool,
     NonFiniteError,
     ParameterError,
     PointCloudError,
@@ -48,4 +49,5 @@ __all__ = [
     "PointCloudError",
     "ParameterError",
     "MissingDependency",
+    "MissingTool",
 ]

@@ -16,7 +16,8 @@ the CLI prints them as one line and maps each class to an exit code.
     ├── SchemaMismatch         labels or names do not fit the class schema
     ├── PointCloudError        arrays of the wrong shape, dtype or length
     ├── ParameterError         an option value is out of range or malformed
-    └── MissingDependency      an optional extra is not installed (also ImportError)
+    ├── MissingDependency      an optional extra is not installed (also ImportError)
+    └── MissingTool            a system program (a C++ compiler, a browser) is not installed
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ __all__ = [
     "PointCloudError",
     "ParameterError",
     "MissingDependency",
+    "MissingTool",
 ]
 
 
@@ -126,3 +128,9 @@ class MissingDependency(LidarInspectError, ImportError):
         )
         self.package = package
         self.extra = extra
+
+
+class MissingTool(LidarInspectError):
+    """A system program is not installed; the message says how to install it or what to use instead."""
+
+    exit_code = 10

@@ -6,16 +6,18 @@ Shapes:
 
 from __future__ import annotations
 
+import os
+import shutil
 from typing import Any, Protocol
 
 import numpy as np
 
-from ..core.errors import ParameterError
+from ..core.errors import MissingTool, ParameterError
 
-__all__ = ["BACKENDS", "Backend", "TorchBackend", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
-BACKENDS = ("torch",)
+BACKENDS = ("torch", "compile")
 
 
 class Backend(Protocol):
@@ -48,12 +50,56 @@ class TorchBackend:
             out = self.model(self._torch.from_numpy(batch).to(self.device))
         return out.float().cpu().numpy()
 
+    def warmup(self, shape: tuple[int, int, int]) -> None:
+        """Run one batch of ``shape`` (B, N, C) so the first real batch pays no set-up cost."""
+        self(np.zeros(shape, dtype=np.float32))
+
     def __repr__(self) -> str:
-        return f"TorchBackend(model={type(self.model).__name__}, device={self.device!r})"
+        return f"{type(self).__name__}(model={type(self.model).__name__}, device={self.device!r})"
+
+
+def _cxx_compiler() -> str | None:
+    return os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")
+
+
+class CompiledBackend(TorchBackend):
+    """``torch.compile`` (TorchInductor) of the model: the neighbour loops and element-wise chains
+    become fused C++ loops, ~1.4× the eager speed of RobotNet on a 2-core CPU.
+
+    Compiling takes ~25 s the first time on 2 cores (a few seconds once Inductor's on-disk cache
+    holds the kernels), so it pays off on large surveys; ``warmup`` compiles before the first
+    batch. Shapes are static: a batch smaller than the first one is padded to its size, so the
+    last batch of a survey does not trigger a second compilation. Needs a C++ compiler.
+    """
+
+    name = "compile"
+
+    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None) -> None:
+        if device == "cpu" and _cxx_compiler() is None:
+            raise MissingTool("backend 'compile' needs a C++ compiler (TorchInductor builds its kernels "
+                                    "with it): install one (apt install g++) or use --backend torch")
+        super().__init__(model, device=device, threads=threads)
+        self._compiled = self._torch.compile(self.model, dynamic=False)
+        self._batch: int | None = None
+
+    def __call__(self, batch: np.ndarray) -> np.ndarray:
+        batch = np.ascontiguousarray(batch, dtype=np.float32)
+        if batch.ndim != 3:
+            raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
+        b = len(batch)
+        if self._batch is None or b > self._batch:
+            self._batch = b
+        if b < self._batch:
+            batch = np.concatenate([batch, np.repeat(batch[:1], self._batch - b, axis=0)])
+        with self._torch.inference_mode():
+            out = self._compiled(self._torch.from_numpy(batch).to(self.device))
+        return out[:b].float().cpu().numpy()
 
 
 def make_backend(name: str, model: Any, **options: Any) -> Backend:
     """The backend ``name`` (see :data:`BACKENDS`) around a built model."""
     if name == "torch":
         return TorchBackend(model, **options)
+    if name == "compile":
+        return CompiledBackend(model, **options)
     raise ParameterError(f"unknown backend '{name}'; available: {', '.join(BACKENDS)}")

@@ -21,7 +21,7 @@ import numpy as np
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
-from ..deploy import make_backend
+from ..deploy import BACKENDS, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..preprocess.features import model_features
 from ._plan import SamplingPlan
@@ -79,6 +79,8 @@ class Segmenter:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
             raise ParameterError(f"batch_size must be >= 1, got {batch_size}")
+        if backend not in BACKENDS:
+            raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
         if not frame_spacing > 0:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
@@ -96,7 +98,10 @@ class Segmenter:
         if spec not in self._loaded:
             ckpt = resolve_checkpoint(spec)
             backend = make_backend(self.backend_name, ckpt.build_model(), threads=self.threads)
-            self._loaded[spec] = (ckpt, backend, SamplingPlan.from_contract(ckpt.contract))
+            plan = SamplingPlan.from_contract(ckpt.contract)
+            channels = int(ckpt.model_kwargs.get("in_channels", 3))
+            backend.warmup((self.batch_size, plan.points, channels))  # a compiled backend compiles here
+            self._loaded[spec] = (ckpt, backend, plan)
         return self._loaded[spec]
 
     def schema_for(self, cloud: PointCloud) -> ClassSchema:
