@@ -81,10 +81,19 @@ def test_a_building_is_labelled_with_the_indoor_model(tmp_path):
     src = tmp_path / "b" / "building-s424242" / "building-s424242.las"
     cloud = io.read(src)
     assert guess_scene(cloud) == "building"
-    summary = segment_file(src, tmp_path / "b.las", seg=Segmenter(), chunk_size=100_000)
+    seg = Segmenter()
+    summary = segment_file(src, tmp_path / "b.las", seg=seg, chunk_size=100_000)
     out = io.read(tmp_path / "b.las")
     assert len(out) == len(cloud) and out.fields["label"].max() < 13 and summary["scene"] == "building"
     assert out.schema.name == "s3dis" and summary["accuracy"]["overall_accuracy"] > 0.5
+    # x-y tiles of 2 x 2 blocks read in small chunks (points on shared block edges sit in two or
+    # four tiles) give exactly the labels of the whole building labelled in memory
+    whole = seg.predict(cloud).labels
+    assert np.array_equal(out.fields["label"], whole)
+    tiled = segment_file(src, tmp_path / "t.laz", seg=seg, chunk_size=7_777, tile_blocks=2)
+    assert np.array_equal(io.read(tmp_path / "t.laz").fields["label"], whole)
+    assert tiled["samples"] == summary["samples"] and tiled["accuracy"] == summary["accuracy"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "b.las", "b.las.json", "t.laz", "t.laz.json"]
 
 
 def test_bad_inputs_raise_typed_errors_and_leave_no_output(tmp_path, survey, seg):

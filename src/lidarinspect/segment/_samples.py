@@ -19,7 +19,7 @@ import numpy as np
 from ..preprocess.tiling import adaptive_windows, block_edges, cover_chunk, window_starts
 from ._plan import SamplingPlan
 
-__all__ = ["window_samples", "block_samples", "window_tile_key"]
+__all__ = ["window_samples", "block_samples", "block_grid", "window_tile_key"]
 
 
 def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarray]:
@@ -58,24 +58,35 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
             yield idx, center
 
 
-def block_samples(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray, plan: SamplingPlan, seed: int,
-                  ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Samples of the x-y blocks of one tile; ``lo``/``hi``: the whole scene's local bounds (the
-    block grid and the floor height come from the scene, not the tile)."""
-    if len(xyz) == 0:
-        return
+def block_grid(lo: np.ndarray, hi: np.ndarray, plan: SamplingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x0, x1, y0, y1): the edges of the scene's blocks (inclusive at both ends)."""
     size, stride = plan.block_size, float(plan.stride or plan.block_size)
     x0, x1 = block_edges(float(lo[0]), float(hi[0]), size, stride)
     y0, y1 = block_edges(float(lo[1]), float(hi[1]), size, stride)
+    return x0, x1, y0, y1
+
+
+def block_samples(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray, plan: SamplingPlan, seed: int,
+                  blocks: tuple[int, int, int, int] | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Samples of the x-y blocks of one tile; ``lo``/``hi``: the whole scene's local bounds (the
+    block grid and the floor height come from the scene, not the tile). ``blocks``: (i0, i1, j0,
+    j1), only the blocks i0 ≤ i < i1 along x and j0 ≤ j < j1 along y (an x-y tile's own blocks);
+    the tile must then hold every point of those blocks, in input order."""
+    if len(xyz) == 0:
+        return
+    x0, x1, y0, y1 = block_grid(lo, hi, plan)
+    i0, i1, j0, j1 = blocks if blocks is not None else (0, len(x0), 0, len(y0))
     order = np.argsort(xyz[:, 0], kind="stable")
     xs = xyz[order, 0]
-    for i, (xa, xb) in enumerate(zip(x0, x1, strict=True)):
+    for i in range(i0, min(i1, len(x0))):
+        xa, xb = x0[i], x1[i]
         a, b = np.searchsorted(xs, [xa, xb], "left")[0], np.searchsorted(xs, xb, "right")
         if b <= a:
             continue
         strip = order[a:b]
         ys = xyz[strip, 1]
-        for j, (ya, yb) in enumerate(zip(y0, y1, strict=True)):
+        for j in range(j0, min(j1, len(y0))):
+            ya, yb = y0[j], y1[j]
             cand = strip[(ys >= ya) & (ys <= yb)]
             if len(cand) == 0:
                 continue

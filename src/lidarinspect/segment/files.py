@@ -5,7 +5,8 @@ frame windows (a window never straddles two tiles, see :mod:`lidarinspect.prepro
 and every complete tile is labelled as soon as the stream has passed it, so memory holds a
 couple of tiles plus one byte per point. The labels are then written back in the input's
 point order with a second streaming pass (LAS / LAZ chunk by chunk; other formats whole).
-Buildings are labelled whole (their scene bounds decide the block grid).
+Buildings are cut into x-y tiles of whole blocks of the scene's grid, spilled to disk and
+labelled one tile at a time (:mod:`lidarinspect.segment._xy_tiles`).
 
 >>> summary = segment_file("survey.laz", "labelled.laz")      # doctest: +SKIP
 >>> summary["classes"][0]["name"], summary["points_per_second"]  # doctest: +SKIP
@@ -31,6 +32,7 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..io.las import LasChunkWriter
 from ._samples import window_tile_key
+from ._xy_tiles import label_xy_tiles
 from .engine import Segmenter, guess_scene
 
 __all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles"]
@@ -175,9 +177,13 @@ def _output_path(src: Path, out: Path | None, fmt: str | None, many: bool) -> Pa
 
 def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *, seg: Segmenter | None = None,
                  scene: str | None = None, format: str | None = None, chunk_size: int = 1_000_000,
-                 tile_windows: int = 64, many: bool = False, on_points: Callable[[int], None] | None = None,
+                 tile_windows: int = 64, tile_blocks: int = 16, many: bool = False, on_points: Callable[[int], None] | None = None,
                  engine: Any = None) -> dict[str, Any]:
-    """Label every point of ``src`` and write ``out`` (+ ``out``.json summary); returns the summary."""
+    """Label every point of ``src`` and write ``out`` (+ ``out``.json summary); returns the summary.
+
+    Catenary surveys are cut into tiles of ``tile_windows`` frame windows along the track,
+    buildings into x-y tiles of ``tile_blocks`` × ``tile_blocks`` blocks (spilled to a temporary
+    folder beside ``out``); neither changes the labels."""
     src = Path(src)
     seg = seg or Segmenter()
     if chunk_size < 1:
@@ -195,12 +201,13 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
         labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows, on_points,
                                              engine=engine)
     else:
-        rest = list(chunks)
-        cloud = PointCloud.concat([first, *rest]) if rest else first
-        pred = seg.predict(cloud)
-        labels, secs, samples = pred.labels, pred.seconds, pred.samples
-        if on_points is not None:
-            on_points(len(cloud))
+        passes = iter([itertools.chain([first], chunks)])  # the first pass reuses the open stream
+
+        def read() -> Any:
+            return next(passes, None) or io.read_chunks(src, chunk_size)
+
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        labels, secs, samples = label_xy_tiles(read, seg, scene, tile_blocks, on_points, workdir=dest.parent)
     t1 = time.perf_counter()
     truth = _write(src, dest, labels, ckpt.schema, chunk_size, truth_field)
     t2 = time.perf_counter()
