@@ -1,10 +1,12 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--dask] [--stream-frames 1000] [--work runs/segment_bench]
+        [--dask] [--stream-frames 1000] [--backends torch,compile] [--only catenary,laz]
+        [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
-  catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model
+  catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model, once per
+             --backends entry (the compiled backend's time includes its compilation)
   building   a simulated building of --rooms rooms, the shipped robotnet-building model
   laz        a synthetic --laz-points LAZ survey (catenary-like, tiled along z) — skipped if 0
   dask       the catenary case on a 2-worker LocalCluster (same labels as local, checked)
@@ -74,10 +76,10 @@ def _synthetic_laz(template: Path, dest: Path, n: int) -> None:
             k += 1
 
 
-def _child(case: str, path: Path, out: Path, engine: str, frames: int) -> dict:
+def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
-    seg = Segmenter(threads=None)
+    seg = Segmenter(threads=None, backend=backend)
     t0 = time.perf_counter()
     if case == "stream":
         from lidarinspect.io.frames import write_frames
@@ -134,27 +136,33 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dask", action="store_true")
     p.add_argument("--stream-frames", type=int, default=1000)
+    p.add_argument("--backends", default="torch", help="comma-separated backends for the catenary case")
+    p.add_argument("--only", default="", help="comma-separated cases to run (default: all)")
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
-    p.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
+    p.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        case, path, out, engine, frames = args.child
-        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames))))
+        case, path, out, engine, frames, backend = args.child
+        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend)))
         return
     paths = _prepare(args)
-    cases = [("catenary", paths["catenary"], "local"), ("building", paths["building"], "local")]
+    cases = [("catenary", paths["catenary"], "local", b) for b in args.backends.split(",")]
+    cases.append(("building", paths["building"], "local", "torch"))
     if "laz" in paths:
-        cases.append(("laz", paths["laz"], "local"))
+        cases.append(("laz", paths["laz"], "local", "torch"))
     if args.dask:
-        cases.append(("dask", paths["catenary"], "dask"))
-    cases.append(("stream", paths["catenary"], "local"))
+        cases.append(("dask", paths["catenary"], "dask", "torch"))
+    cases.append(("stream", paths["catenary"], "local", "torch"))
+    if args.only:
+        cases = [c for c in cases if c[0] in args.only.split(",")]
     rows = []
-    for case, path, engine in cases:
+    for case, path, engine, backend in cases:
         runs = []
         for r in range(1 if case in ("laz", "stream") else args.repeats):
             out = args.work / f"out_{case}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
-                                  str(out), engine, str(args.stream_frames)], capture_output=True, text=True, check=False)
+                                  str(out), engine, str(args.stream_frames), backend],
+                                 capture_output=True, text=True, check=False)
             if res.returncode:
                 print(res.stderr[-2000:], file=sys.stderr)
                 raise SystemExit(f"case {case} failed")
@@ -162,14 +170,14 @@ def main() -> None:
         secs = statistics.median(r["seconds"] for r in runs)
         pts = runs[0]["points"]
         rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in runs), runs))
-        print(f"{case:<9} {engine:<6} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
+        print(f"{case:<9} {engine:<6} {backend:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in runs):7.0f} MB"
               + (f"  mIoU {100 * runs[0]['miou']:.2f} %" if runs[0].get("miou") is not None else "")
               + (f"  latency/frame median {runs[0]['latency_ms']['median']} ms p95 {runs[0]['latency_ms']['p95']} ms"
                  f" max {runs[0]['latency_ms']['max']} ms" if "latency_ms" in runs[0] else ""), flush=True)
-    local = next(r for r in rows if r[0] == "catenary")
+    local = next((r for r in rows if r[0] == "catenary"), None)
     dask = next((r for r in rows if r[0] == "dask"), None)
-    if dask is not None:
+    if dask is not None and local is not None:
         same = dask[5][0]["labels_sha"] == local[5][0]["labels_sha"]
         print(f"dask vs local: labels identical: {same}; speed ratio dask/local {local[3] / dask[3]:.2f}")
     print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km; building {args.rooms} rooms")

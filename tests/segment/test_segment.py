@@ -213,3 +213,22 @@ def test_a_laserscan_bag_in_gives_a_labelled_las_or_bag_out(tmp_path, survey, se
     assert summary["scene"] == "catenary" and len(out) == np.isfinite(frames.ranges).sum() == summary["points"]
     assert out.fields["label"].max() < 8 and summary["unlabelled"] == 0
     assert np.array_equal(np.unique(out.fields["frame"]), np.flatnonzero(np.isfinite(frames.ranges).any(axis=1)))
+
+
+def test_streaming_a_laserscan_bag_labels_it_frame_by_frame(tmp_path, survey, seg):
+    from lidarinspect.io._bag_write import write_laserscan_bag
+    from lidarinspect.io.frames import write_frames
+    from lidarinspect.segment.stream import open_source, stream_to_file
+
+    path, _ = survey
+    frames = _frames_head(path.parent, 90)
+    write_laserscan_bag(frames, tmp_path / "run.bag")
+    write_frames(frames, tmp_path / "run.frames.npz")
+    from_bag = stream_to_file(open_source(str(tmp_path / "run.bag")), tmp_path / "bag.las", seg)
+    from_file = stream_to_file(open_source(str(tmp_path / "run.frames.npz")), tmp_path / "file.las", seg)
+    assert from_bag["frames"] == from_file["frames"] == 90
+    a, b = io.read(tmp_path / "bag.las"), io.read(tmp_path / "file.las")
+    assert len(a) == np.isfinite(frames.ranges).sum() == from_bag["points"]
+    assert np.array_equal(a.fields["frame"], b.fields["frame"])
+    assert np.mean(a.fields["label"] == b.fields["label"]) > 0.99  # same frames (the bag stores float32 ranges)
+

@@ -30,9 +30,9 @@ def segment(
     engine: Annotated[str, typer.Option(help="local | dask (tiles on a Dask cluster).")] = "local",
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (default: a LocalCluster).")] = None,
     workers: Annotated[int, typer.Option(help="Worker processes of the LocalCluster.")] = 2,
-    stream: Annotated[str | None, typer.Option(help="Label frames as they arrive from a frames file or "
-                                               "tcp://HOST:PORT (CoLa A LMDscandata); writes -o LAS/LAZ.")] = None,
-    realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz.")] = False,
+    stream: Annotated[str | None, typer.Option(help="Label frames as they arrive from a frames file, a ROS "
+                                               "bag (LaserScan) or tcp://HOST:PORT (CoLa A LMDscandata); writes -o LAS/LAZ.")] = None,
+    realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz (a bag at its stamps).")] = False,
     speed: Annotated[float, typer.Option(help="Robot speed (m/s) for d_i of telegrams without encoder.")] = 1.0,
     emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames.")] = 4,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,

@@ -38,7 +38,7 @@ from ._bag_write import write_bag, write_bag2, write_laserscan_bag
 from ._pointcloud2 import cloud_parts, decode_points
 from .frames import Frames, _check_average, frames_to_cloud
 
-__all__ = ["read_bag", "write_bag", "write_bag2", "write_laserscan_bag", "bag_topics"]
+__all__ = ["read_bag", "read_bag_frames", "write_bag", "write_bag2", "write_laserscan_bag", "bag_topics"]
 
 
 def bag_topics(source: Any) -> dict[str, str]:
@@ -98,6 +98,28 @@ def read_bag(
     cloud.metadata.update({"topic": topic, "msgtype": msgtype})
     cloud.source = name
     return cloud
+
+
+def read_bag_frames(
+    source: Any,
+    topic: str | None = None,
+    odom_topic: str | None = None,
+    tf_frame: str | None = None,
+    speed: float | None = None,
+    max_messages: int | None = None,
+) -> Frames:
+    """The raw 2D frames (ranges, angles, travel distance, stamps) of a LaserScan topic.
+
+    Same arguments and errors as :func:`read_bag`; a PointCloud2 topic is refused (it holds
+    no frames), naming the bag.
+    """
+    name = os.fspath(source) if not hasattr(source, "read") else "<stream>"
+    with open_bag(source) as reader:
+        topics = topic_types(reader)
+        topic = choose_topic(topics, topic, name)
+        if topics[topic] != SCAN:
+            raise ReadError(f"topic {topic} has type {topics[topic]}; frames come from a LaserScan topic", name)
+        return _read_scans(reader, topic, topics, odom_topic, tf_frame, speed, max_messages, name)
 
 
 def _read_pointclouds(reader: Any, topic: str, limit: int | None, name: str) -> PointCloud:

@@ -18,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -175,14 +176,38 @@ def socket_source(host: str, port: int, speed: float | None = 1.0, ticks_per_met
         sock.close()
 
 
+def bag_source(path: Any, realtime: bool = False, topic: str | None = None, speed: float | None = None,
+               ) -> Iterator[tuple[int, Frames]]:
+    """Frames of a ROS bag's LaserScan topic (travel from its odometry, ``/tf`` or ``speed``),
+    one at a time; ``realtime`` plays them at their header stamps' pace."""
+    from ..io.bag import read_bag_frames
+
+    frames = read_bag_frames(path, topic=topic, speed=speed)
+    stamps = frames.timestamp
+    t0 = time.perf_counter()
+    for i, row in enumerate(_rows(frames)):
+        if realtime and stamps is not None:
+            wait = t0 + float(stamps[i] - stamps[0]) - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+        yield i, row
+
+
+def _is_bag(spec: str) -> bool:
+    path = Path(spec)
+    return path.suffix.lower() in (".bag", ".db3", ".mcap") or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
 def open_source(spec: str, realtime: bool = False, speed: float | None = 1.0,
                 ticks_per_metre: float | None = None) -> Iterator[tuple[int, Frames]]:
-    """``tcp://HOST:PORT`` (a scanner or a relay) or a frames file."""
+    """``tcp://HOST:PORT`` (a scanner or a relay), a ROS bag with a LaserScan topic, or a frames file."""
     if spec.startswith("tcp://"):
         host, _, port = spec[len("tcp://"):].rpartition(":")
         if not host or not port.isdigit():
             raise ParameterError(f"a socket source is tcp://HOST:PORT, got {spec!r}")
         return socket_source(host, int(port), speed=speed, ticks_per_metre=ticks_per_metre)
+    if _is_bag(spec):
+        return bag_source(spec, realtime=realtime)
     return frames_file_source(spec, realtime=realtime)
 
 
