@@ -30,6 +30,14 @@ SICK_POINTS_PER_S = 25 * 541
 
 
 def _rss_mb() -> float:
+    """Peak RSS of this process (VmHWM: getrusage's maxrss would include the parent's peak,
+    which Linux carries over a fork + exec)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 

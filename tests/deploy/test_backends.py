@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from lidarinspect.core.errors import MissingTool, ParameterError
+from lidarinspect.core.errors import MissingDependency, MissingTool, ParameterError
 from lidarinspect.deploy import BACKENDS, CompiledBackend, TorchBackend, make_backend
 from lidarinspect.deploy import backends as backends_module
 from lidarinspect.models import create_model
@@ -51,3 +51,80 @@ def test_compiled_backend_without_a_compiler_says_what_to_install(monkeypatch):
     monkeypatch.setattr(backends_module, "_cxx_compiler", lambda: None)
     with pytest.raises(MissingTool, match="C\\+\\+ compiler.*--backend torch"):
         make_backend("compile", _model())
+
+
+def test_onnxruntime_backend_matches_eager_and_caches_by_weights(tmp_path, monkeypatch):
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path))
+    model = _model()
+    eager, ort_be = TorchBackend(model), make_backend("onnxruntime", model)
+    x = _batch(2, n=100, seed=3)
+    assert np.abs(ort_be(x) - eager(x)).max() <= 1e-4
+    y = _batch(3, n=37, seed=4)  # another batch and point count: dynamic axes
+    assert np.abs(ort_be(y) - eager(y)).max() <= 1e-4
+    assert ort_be.path is not None and ort_be.path.parent == tmp_path / "onnx"
+    again = make_backend("onnxruntime", model)
+    again(x)
+    assert again.path == ort_be.path  # the same weights reuse the cached graph
+    with torch.no_grad():
+        model.classifier.bias.add_(1.0)  # a changed model gets a new graph
+    changed = make_backend("onnxruntime", model)
+    changed(x)
+    assert changed.path != ort_be.path and len(list((tmp_path / "onnx").glob("*.onnx"))) == 2
+
+
+def test_onnxruntime_backend_without_the_package_gives_an_install_hint(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "onnxruntime":
+            raise ImportError("no onnxruntime")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[deploy\]'"):
+        make_backend("onnxruntime", _model())
+
+
+def test_auto_backend_picks_a_parity_keeping_backend_and_caches_the_choice(tmp_path, monkeypatch):
+    from lidarinspect.deploy.auto import AutoBackend
+
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path))
+    model = _model()
+    auto = make_backend("auto", model)
+    auto.warmup((2, 64, 3))
+    report = auto.report
+    assert report["chosen"] in ("torch", "onnxruntime") and set(report["ms"]) == {"torch", "onnxruntime"}
+    assert report["parity"][report["chosen"]]["labels_identical"] and auto.name == f"auto:{report['chosen']}"
+    x = _batch(2)
+    assert np.abs(auto(x) - TorchBackend(model)(x)).max() <= 1e-4
+    monkeypatch.setattr(AutoBackend, "_race", lambda self, shape: pytest.fail("the cached choice was not reused"))
+    again = make_backend("auto", model)
+    again.warmup((2, 64, 3))
+    assert again.report == report
+
+
+def test_auto_backend_never_picks_a_backend_that_breaks_parity(tmp_path, monkeypatch):
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path))
+    real = backends_module.make_backend
+
+    class FastButWrong:
+        name = "onnxruntime"
+
+        def __init__(self, model, **options):
+            pass
+
+        def warmup(self, shape):
+            pass
+
+        def __call__(self, batch):
+            return np.zeros((*batch.shape[:2], 8), np.float32)  # instant, and wrong
+
+    monkeypatch.setattr(backends_module, "make_backend",
+                        lambda name, model, **kw: FastButWrong(model) if name == "onnxruntime" else real(name, model, **kw))
+    auto = real("auto", _model())
+    auto.warmup((2, 64, 3))
+    assert auto.report["chosen"] == "torch"
+    assert auto.report["ms"]["onnxruntime"] < auto.report["ms"]["torch"]
+    assert auto.report["parity"]["onnxruntime"]["max_abs_logp"] > 1e-4

@@ -94,6 +94,11 @@ def test_a_building_is_labelled_with_the_indoor_model(tmp_path):
     assert np.array_equal(io.read(tmp_path / "t.laz").fields["label"], whole)
     assert tiled["samples"] == summary["samples"] and tiled["accuracy"] == summary["accuracy"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "b.las", "b.las.json", "t.laz", "t.laz.json"]
+    from lidarinspect.segment.dask_engine import DaskTiles
+
+    with DaskTiles(seg, workers=2, scene="building") as engine:  # the x-y tiles on a LocalCluster
+        dist = segment_file(src, tmp_path / "d.las", seg=seg, chunk_size=50_000, tile_blocks=3, engine=engine)
+    assert dist["engine"] == "dask" and np.array_equal(io.read(tmp_path / "d.las").fields["label"], whole)
 
 
 def test_bad_inputs_raise_typed_errors_and_leave_no_output(tmp_path, survey, seg):

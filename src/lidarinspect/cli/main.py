@@ -25,6 +25,7 @@ app = typer.Typer(
 
 def _register_subcommands() -> None:
     from .evaluate_cmd import evaluate
+    from .export_cmd import export
     from .models_cmd import models
     from .segment_cmd import segment
     from .simulate import app as simulate_app
@@ -35,6 +36,7 @@ def _register_subcommands() -> None:
     app.command(name="train")(train)
     app.command(name="evaluate")(evaluate)
     app.command(name="segment")(segment)
+    app.command(name="export")(export)
 
 
 _Topic = Annotated[str | None, typer.Option("--topic", help="Bag topic (PointCloud2 or LaserScan).")]

@@ -17,7 +17,7 @@ from ..core.errors import MissingTool, ParameterError
 __all__ = ["BACKENDS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
-BACKENDS = ("torch", "compile")
+BACKENDS = ("torch", "compile", "onnxruntime", "auto")
 
 
 class Backend(Protocol):
@@ -102,4 +102,12 @@ def make_backend(name: str, model: Any, **options: Any) -> Backend:
         return TorchBackend(model, **options)
     if name == "compile":
         return CompiledBackend(model, **options)
+    if name == "onnxruntime":
+        from .onnxruntime_backend import OnnxRuntimeBackend
+
+        return OnnxRuntimeBackend(model, **options)
+    if name == "auto":
+        from .auto import AutoBackend
+
+        return AutoBackend(model, **options)
     raise ParameterError(f"unknown backend '{name}'; available: {', '.join(BACKENDS)}")

@@ -19,7 +19,9 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +31,28 @@ from ..core.schema import IGNORE
 from ._samples import block_grid, block_samples
 from .engine import Segmenter
 
-__all__ = ["label_xy_tiles"]
+__all__ = ["label_xy_tiles", "predict_blocks", "BlockTile"]
+
+
+@dataclass
+class BlockTile:
+    """One x-y tile to label: its points, the scene bounds, its blocks and which points it shares."""
+
+    cloud: PointCloud
+    lo: np.ndarray
+    hi: np.ndarray
+    blocks: tuple[int, int, int, int]
+    shared: np.ndarray  # (n,) bool: the point also lies in another tile
+
+
+def predict_blocks(seg: Segmenter, scene: str, tile: BlockTile,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict[str, float]]:
+    """(labels, log-probabilities and votes of the shared points, samples, seconds) of one tile."""
+    _ckpt, _backend, plan = seg.load(scene)
+    cloud = tile.cloud
+    pred = seg.predict(cloud, bounds=(tile.lo, tile.hi), scene=scene,
+                       samples=block_samples(cloud.xyz, tile.lo, tile.hi, plan, seg.seed, blocks=tile.blocks))
+    return pred.labels, pred.logp[tile.shared], pred.votes[tile.shared], pred.samples, pred.seconds
 
 
 def _bounds(chunks: Iterator[PointCloud]) -> tuple[np.ndarray, np.ndarray, int, dict[str, np.dtype]]:
@@ -60,9 +83,10 @@ def _span(v: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray
 
 def label_xy_tiles(read: Callable[[], Iterator[PointCloud]], seg: Segmenter, scene: str, tile_blocks: int = 16,
                    on_points: Callable[[int], None] | None = None, workdir: str | os.PathLike | None = None,
-                   ) -> tuple[np.ndarray, dict[str, float], int]:
+                   engine: Any = None) -> tuple[np.ndarray, dict[str, float], int]:
     """Labels of a block-sampled scene read twice through ``read()`` (a fresh chunk iterator each call).
 
+    ``engine``: None (this process) or a Dask engine (its ``submit_blocks`` returns a future).
     Returns (labels (n,) uint8 in input order, seconds by stage, samples).
     """
     ckpt, _backend, plan = seg.load(scene)
@@ -80,65 +104,84 @@ def label_xy_tiles(read: Callable[[], Iterator[PointCloud]], seg: Segmenter, sce
     ty0, ty1 = _ranges(y0, y1, tile_blocks)
     keep = [f for f in plan.features if f not in ("xyz", "room_xyz") and f in dtypes]
     record = np.dtype([("i", "<i8"), ("xyz", "<f8", (3,)), *[(f, dtypes[f]) for f in keep]])
-    samples, start, offset = 0, 0, None
-    shared: list[np.ndarray] = []
     with tempfile.TemporaryDirectory(prefix="lidarinspect-tiles-", dir=workdir) as tmp:
-        tiles: set[tuple[int, int]] = set()
-        for chunk in read():
-            m = len(chunk)
-            if m == 0:
-                continue
-            offset = chunk.offset if offset is None else offset
-            rec = np.empty(m, dtype=record)
-            rec["i"] = np.arange(start, start + m)
-            rec["xyz"] = chunk.xyz
-            for f in keep:
-                rec[f] = np.asarray(chunk.fields[f]).reshape(-1)
-            a_first, a_last = _span(chunk.xyz[:, 0], tx0, tx1)
-            b_first, b_last = _span(chunk.xyz[:, 1], ty0, ty1)
-            multi = (a_last > a_first) | (b_last > b_first)
-            if multi.any():
-                shared.append(rec["i"][multi])
-            for da in range(int((a_last - a_first).max()) + 1):
-                for db in range(int((b_last - b_first).max()) + 1):
-                    sel = np.flatnonzero((a_first + da <= a_last) & (b_first + db <= b_last))
-                    key = (a_first[sel] + da) * len(ty0) + (b_first[sel] + db)
-                    order = np.argsort(key, kind="stable")
-                    cuts = np.flatnonzero(np.diff(key[order])) + 1
-                    for grp in np.split(sel[order], cuts):
-                        if len(grp) == 0:
-                            continue
-                        tile = divmod(int((a_first[grp[0]] + da) * len(ty0) + b_first[grp[0]] + db), len(ty0))
-                        tiles.add(tile)
-                        with open(Path(tmp) / f"{tile[0]}_{tile[1]}.bin", "ab") as fh:
-                            rec[grp].tofile(fh)
-            start += m
-        shared_idx = np.unique(np.concatenate(shared)) if shared else np.zeros(0, np.int64)
+        tiles, shared_idx, offset = _spill(read(), Path(tmp), record, keep, (tx0, tx1, ty0, ty1))
         shared_logp = np.zeros((len(shared_idx), len(ckpt.schema)), dtype=np.float32)
         shared_votes = np.zeros(len(shared_idx), dtype=np.int32)
+        samples = 0
+        pending: list[tuple[np.ndarray, np.ndarray, Any]] = []
+
+        def collect(index: np.ndarray, shared: np.ndarray, handle: Any) -> None:
+            nonlocal samples
+            lab, logp, votes, count, secs = engine.result_blocks(handle) if engine is not None else handle
+            labels[index[~shared]] = lab[~shared]
+            pos = np.searchsorted(shared_idx, index[shared])
+            shared_logp[pos] += logp
+            shared_votes[pos] += votes
+            samples += count
+            for k, v in secs.items():
+                seconds[k] += v
+            if on_points is not None:
+                on_points(int((~shared).sum()))
+
         for a, b in sorted(tiles):
             path = Path(tmp) / f"{a}_{b}.bin"
             rec = np.fromfile(path, dtype=record)
             path.unlink()
             rec = rec[np.argsort(rec["i"], kind="stable")]
-            cloud = PointCloud(rec["xyz"], offset, fields={f: rec[f] for f in keep}, schema=None)
-            blocks = (a * tile_blocks, (a + 1) * tile_blocks, b * tile_blocks, (b + 1) * tile_blocks)
-            pred = seg.predict(cloud, bounds=(lo, hi),
-                               samples=block_samples(cloud.xyz, lo, hi, plan, seg.seed, blocks=blocks))
-            samples += pred.samples
-            for k, v in pred.seconds.items():
-                seconds[k] += v
-            pos = np.searchsorted(shared_idx, rec["i"])
-            is_shared = (pos < len(shared_idx)) & (shared_idx[np.minimum(pos, len(shared_idx) - 1)] == rec["i"]) \
-                if len(shared_idx) else np.zeros(len(rec), bool)
-            labels[rec["i"][~is_shared]] = pred.labels[~is_shared]
-            shared_logp[pos[is_shared]] += pred.logp[is_shared]
-            shared_votes[pos[is_shared]] += pred.votes[is_shared]
-            if on_points is not None:
-                on_points(int((~is_shared).sum()))
+            pos = np.minimum(np.searchsorted(shared_idx, rec["i"]), max(len(shared_idx) - 1, 0))
+            shared = shared_idx[pos] == rec["i"] if len(shared_idx) else np.zeros(len(rec), bool)
+            tile = BlockTile(PointCloud(rec["xyz"], offset, fields={f: rec[f] for f in keep}), lo, hi,
+                             (a * tile_blocks, (a + 1) * tile_blocks, b * tile_blocks, (b + 1) * tile_blocks), shared)
+            handle = engine.submit_blocks((a, b), scene, tile) if engine is not None else predict_blocks(seg, scene, tile)
+            pending.append((rec["i"], shared, handle))
+            while pending and (engine is None or len(pending) > 2 * getattr(engine, "workers", 1)):
+                collect(*pending.pop(0))
+        while pending:
+            collect(*pending.pop(0))
     if len(shared_idx):
         ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
         labels[shared_idx] = np.where(shared_votes > 0, ids[np.argmax(shared_logp, axis=1)], IGNORE)
         if on_points is not None:
             on_points(len(shared_idx))
     return labels, seconds, samples
+
+
+def _spill(chunks: Iterator[PointCloud], folder: Path, record: np.dtype, keep: list[str],
+           ranges: tuple[np.ndarray, ...]) -> tuple[set[tuple[int, int]], np.ndarray, Any]:
+    """Append every point to the file of each tile whose x-y range holds it; returns the tiles,
+    the sorted indices of points held by several tiles, and the chunks' offset."""
+    tx0, tx1, ty0, ty1 = ranges
+    tiles: set[tuple[int, int]] = set()
+    shared: list[np.ndarray] = []
+    start, offset = 0, None
+    for chunk in chunks:
+        m = len(chunk)
+        if m == 0:
+            continue
+        offset = chunk.offset if offset is None else offset
+        rec = np.empty(m, dtype=record)
+        rec["i"] = np.arange(start, start + m)
+        rec["xyz"] = chunk.xyz
+        for f in keep:
+            rec[f] = np.asarray(chunk.fields[f]).reshape(-1)
+        a_first, a_last = _span(chunk.xyz[:, 0], tx0, tx1)
+        b_first, b_last = _span(chunk.xyz[:, 1], ty0, ty1)
+        multi = (a_last > a_first) | (b_last > b_first)
+        if multi.any():
+            shared.append(rec["i"][multi])
+        for da in range(int((a_last - a_first).max()) + 1):
+            for db in range(int((b_last - b_first).max()) + 1):
+                sel = np.flatnonzero((a_first + da <= a_last) & (b_first + db <= b_last))
+                key = (a_first[sel] + da) * len(ty0) + (b_first[sel] + db)
+                order = np.argsort(key, kind="stable")
+                cuts = np.flatnonzero(np.diff(key[order])) + 1
+                for grp in np.split(sel[order], cuts):
+                    if len(grp) == 0:
+                        continue
+                    tile = (int(a_first[grp[0]] + da), int(b_first[grp[0]] + db))
+                    tiles.add(tile)
+                    with open(folder / f"{tile[0]}_{tile[1]}.bin", "ab") as fh:
+                        rec[grp].tofile(fh)
+        start += m
+    return tiles, (np.unique(np.concatenate(shared)) if shared else np.zeros(0, np.int64)), offset

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core.errors import LidarInspectError, MissingDependency, ParameterError
 from ..core.pointcloud import PointCloud
+from ._xy_tiles import BlockTile, predict_blocks
 from .engine import Segmenter
 
 __all__ = ["DaskTiles", "TileError"]
@@ -36,15 +37,24 @@ def _settings(seg: Segmenter) -> dict[str, Any]:
             "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing}
 
 
-def _predict_tile(settings: dict[str, Any], scene: str, xyz: np.ndarray, offset: np.ndarray,
-                  fields: dict[str, np.ndarray]) -> tuple[np.ndarray, int, dict[str, float]]:
-    """Run on a worker: the labels of one tile."""
-    key = tuple(sorted(settings.items()))
+def _worker_segmenter(settings: dict[str, Any], scene: str) -> Segmenter:
+    key = (*sorted(settings.items()), scene)
     seg = _CACHE.get(key)
     if seg is None:
         seg = _CACHE[key] = Segmenter(**{**settings, "scene": settings["scene"] or scene})
-    pred = seg.predict(PointCloud(xyz, offset, fields=fields))
+    return seg
+
+
+def _predict_tile(settings: dict[str, Any], scene: str, xyz: np.ndarray, offset: np.ndarray,
+                  fields: dict[str, np.ndarray]) -> tuple[np.ndarray, int, dict[str, float]]:
+    """Run on a worker: the labels of one tile along the track."""
+    pred = _worker_segmenter(settings, scene).predict(PointCloud(xyz, offset, fields=fields), scene=scene)
     return pred.labels, pred.samples, pred.seconds
+
+
+def _predict_block_tile(settings: dict[str, Any], scene: str, tile: BlockTile) -> tuple:
+    """Run on a worker: labels and shared evidence of one x-y tile of a building."""
+    return predict_blocks(_worker_segmenter(settings, scene), scene, tile)
 
 
 class DaskTiles:
@@ -76,13 +86,21 @@ class DaskTiles:
                                   dict(cloud.fields), retries=self.retries, key=f"lidarinspect-tile-{key}-{id(cloud)}",
                                   pure=False)
 
-    def result(self, key: int, handle: Any) -> tuple[np.ndarray, int, dict[str, float]]:
+    def submit_blocks(self, key: tuple[int, int], scene: str, tile: BlockTile) -> Any:
+        future = self.client.submit(_predict_block_tile, self.settings, scene, tile, retries=self.retries,
+                                    key=f"lidarinspect-xy-tile-{key[0]}-{key[1]}-{id(tile)}", pure=False)
+        return key, future
+
+    def result(self, key: Any, handle: Any) -> Any:
         try:
             return handle.result()
         except Exception as exc:  # noqa: BLE001 - any worker-side failure becomes a typed, named error
             self.failed.append(key)
             raise TileError(f"tile {key} failed on the cluster after {self.retries} retries: "
                             f"{type(exc).__name__}: {exc}") from exc
+
+    def result_blocks(self, handle: tuple[tuple[int, int], Any]) -> Any:
+        return self.result(handle[0], handle[1])
 
     def close(self) -> None:
         self.client.close()

@@ -121,13 +121,15 @@ class Segmenter:
         return block_samples(cloud.xyz, lo, hi, plan, self.seed)
 
     def predict(self, cloud: PointCloud, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                on_batch: Callable[[int], None] | None = None, samples: Any = None) -> Prediction:
+                on_batch: Callable[[int], None] | None = None, samples: Any = None,
+                scene: str | None = None) -> Prediction:
         """Labels for every point of ``cloud``. ``bounds``: the whole scene's local (lo, hi) when
         ``cloud`` is a tile of a building (block grid, floor height and room_xyz use them).
-        ``samples``: an iterable of (idx, center) to use instead of the plan's windows / blocks."""
+        ``samples``: an iterable of (idx, center) to use instead of the plan's windows / blocks.
+        ``scene``: the scene type of a tile (None: this segmenter's, else guessed from ``cloud``)."""
         if not isinstance(cloud, PointCloud):
             raise ParameterError(f"predict needs a PointCloud, got {type(cloud).__name__}")
-        ckpt, backend, plan = self.load(self.scene or guess_scene(cloud))
+        ckpt, backend, plan = self.load(scene or self.scene or guess_scene(cloud))
         n, k = len(cloud), len(ckpt.schema)
         logp = np.zeros((n, k), dtype=np.float32)
         votes = np.zeros(n, dtype=np.int32)

@@ -207,7 +207,8 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
             return next(passes, None) or io.read_chunks(src, chunk_size)
 
         dest.parent.mkdir(parents=True, exist_ok=True)
-        labels, secs, samples = label_xy_tiles(read, seg, scene, tile_blocks, on_points, workdir=dest.parent)
+        labels, secs, samples = label_xy_tiles(read, seg, scene, tile_blocks, on_points, workdir=dest.parent,
+                                               engine=engine if getattr(engine, "name", "local") != "local" else None)
     t1 = time.perf_counter()
     truth = _write(src, dest, labels, ckpt.schema, chunk_size, truth_field)
     t2 = time.perf_counter()

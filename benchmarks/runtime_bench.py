@@ -1,0 +1,90 @@
+"""Model runtime on every backend — seed 000 Figs. 9–10 on this machine.
+
+    python benchmarks/runtime_bench.py [--points 1000] [--batches 1,16] [--repeats 10]
+        [--backends torch,compile,onnxruntime] [--threads 2]
+
+RobotNet (8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
+MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
+each batch size; every figure is the median of --repeats timed forwards after a warm-up (the
+compiled backends' compilation is reported separately). Parity against eager is printed for
+each backend: the largest |Δ log-probability| and the share of identical arg-max labels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+BASELINES = ("pointnet", "pointnet2_ssg", "pointnet2_msg", "lin_knn")
+
+
+def _median_ms(fn, x: np.ndarray, repeats: int) -> float:
+    fn(x)  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t0)
+    return 1000.0 * statistics.median(times)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--points", type=int, default=1000)
+    p.add_argument("--batches", default="1,16")
+    p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--backends", default="torch,compile,onnxruntime")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--skip-baselines", action="store_true")
+    args = p.parse_args()
+
+    import torch
+
+    from lidarinspect.deploy import make_backend
+    from lidarinspect.models import create_model
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    robotnet = create_model("robotnet", num_classes=8, in_channels=3).eval()
+    backends = {}
+    for name in args.backends.split(","):
+        t0 = time.perf_counter()
+        be = make_backend(name, robotnet, threads=args.threads)
+        be.warmup((1, args.points, 3))
+        backends[name] = be
+        print(f"backend {name:<12} ready in {time.perf_counter() - t0:6.1f} s (export / compile included)", flush=True)
+    eager = backends.get("torch") or make_backend("torch", robotnet, threads=args.threads)
+    rows = []
+    for b in (int(v) for v in args.batches.split(",")):
+        x = (np.random.default_rng(b).random((b, args.points, 3)) * 3).astype(np.float32)
+        ref = eager(x)
+        base_ms = _median_ms(eager, x, args.repeats)
+        for name, be in backends.items():
+            if b > 1 and name == "compile":
+                be.warmup((b, args.points, 3))  # a new static shape: compiled before timing
+            ms = _median_ms(be, x, args.repeats)
+            out = be(x)
+            err = float(np.abs(out - ref).max())
+            agree = float((out.argmax(-1) == ref.argmax(-1)).mean())
+            rows.append((f"robotnet [{name}]", b, ms, base_ms / ms, err, agree))
+            print(f"robotnet [{name:<11}] batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
+                  f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e}  labels identical {100 * agree:6.2f} %",
+                  flush=True)
+        if not args.skip_baselines:
+            for name in BASELINES:
+                net = create_model(name, num_classes=8, in_channels=3).eval()
+                be = make_backend("torch", net, threads=args.threads)
+                ms = _median_ms(be, x, args.repeats)
+                rows.append((f"{name} [torch]", b, ms, base_ms / ms, 0.0, 1.0))
+                best = min(r[2] for r in rows if r[1] == b and r[0].startswith("robotnet"))
+                print(f"{name + ' [torch]':<22} batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
+                      f"best RobotNet is x{ms / best:6.2f} faster ({100 * (1 - best / ms):.2f} % less runtime)",
+                      flush=True)
+    print(f"median of {args.repeats} forwards, {args.threads} threads, torch {torch.__version__}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""``--backend auto``: measure the available backends once, keep the fastest that keeps parity.
+
+For a model and an input shape, every candidate backend runs the same random batch; one whose
+log-probabilities differ from eager PyTorch by more than ``TOLERANCE`` or whose arg-max labels
+differ anywhere is never chosen. The choice and the timings are cached as JSON under
+``cache_root()/auto`` (keyed by the model's weights and the shape), so later runs skip the race.
+Backends that cannot be built here (a missing package or compiler) are skipped and reported.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from typing import Any
+
+import numpy as np
+
+from ..core._atomic import atomic_path
+from ..core.errors import LidarInspectError, ParameterError
+from ._cache import cache_root, model_key
+
+__all__ = ["AutoBackend", "CANDIDATES", "TOLERANCE"]
+
+#: backends raced by 'auto' (the compiled one only when asked: its first compilation is slow)
+CANDIDATES = ("torch", "onnxruntime")
+#: max |Δ log-probability| against eager for a float32 backend to keep parity
+TOLERANCE = 1e-4
+
+
+class AutoBackend:
+    """Delegates to the fastest parity-keeping backend for the first shape it is warmed up with."""
+
+    name = "auto"
+
+    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None,
+                 candidates: tuple[str, ...] = CANDIDATES, repeats: int = 5) -> None:
+        if "torch" not in candidates:
+            raise ParameterError("the 'auto' backend needs 'torch' among its candidates (the parity reference)")
+        self.model, self.device, self.threads = model, device, threads
+        self.candidates, self.repeats = tuple(candidates), int(repeats)
+        self.chosen: Any = None
+        self.report: dict[str, Any] = {}
+
+    def _race(self, shape: tuple[int, int, int]) -> dict[str, Any]:
+        from .backends import make_backend
+
+        x = (np.random.default_rng(0).random(shape) * 3).astype(np.float32)
+        built, timings, parity, skipped = {}, {}, {}, {}
+        for name in self.candidates:
+            try:
+                be = make_backend(name, self.model, device=self.device, threads=self.threads)
+                be.warmup(shape)
+            except LidarInspectError as exc:  # a missing package / compiler: skip it, say why
+                skipped[name] = str(exc)
+                continue
+            built[name] = be
+            times = []
+            for _ in range(self.repeats):
+                t0 = time.perf_counter()
+                be(x)
+                times.append(time.perf_counter() - t0)
+            timings[name] = 1000.0 * statistics.median(times)
+        ref = built["torch"](x)
+        for name, be in built.items():
+            out = be(x)
+            err = float(np.abs(out - ref).max())
+            parity[name] = {"max_abs_logp": err, "labels_identical": bool((out.argmax(-1) == ref.argmax(-1)).all())}
+        ok = [n for n in built if parity[n]["max_abs_logp"] <= TOLERANCE and parity[n]["labels_identical"]]
+        best = min(ok, key=lambda n: timings[n])
+        self._built = built
+        return {"chosen": best, "shape": list(shape), "ms": timings, "parity": parity, "skipped": skipped}
+
+    def warmup(self, shape: tuple[int, int, int]) -> None:
+        import torch
+
+        key = model_key(self.model, tuple(shape), self.candidates, self.threads, torch.__version__)
+        path = cache_root() / "auto" / f"{key}.json"
+        self._built: dict[str, Any] = {}
+        if path.is_file():
+            self.report = json.loads(path.read_text(encoding="utf-8"))
+        else:
+            self.report = self._race(shape)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(path) as tmp:
+                tmp.write_text(json.dumps(self.report, indent=2), encoding="utf-8")
+        name = self.report["chosen"]
+        if name in self._built:
+            self.chosen = self._built[name]
+        else:
+            from .backends import make_backend
+
+            self.chosen = make_backend(name, self.model, device=self.device, threads=self.threads)
+            self.chosen.warmup(shape)
+        self._built = {}
+        self.name = f"auto:{name}"
+
+    def __call__(self, batch: np.ndarray) -> np.ndarray:
+        if self.chosen is None:
+            self.warmup(tuple(np.shape(batch)))
+        return self.chosen(batch)
+
+    def __repr__(self) -> str:
+        return f"AutoBackend(chosen={self.report.get('chosen')!r}, candidates={self.candidates})"
