@@ -7,7 +7,8 @@ RobotNet (8 classes, xyz input) on each backend, and the baselines (PointNet, Po
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
 each batch size; every figure is the median of --repeats timed forwards after a warm-up (the
 compiled backends' compilation is reported separately). Parity against eager is printed for
-each backend: the largest |Δ log-probability| and the share of identical arg-max labels.
+each backend: the largest |Δ log-probability| (a kNN near-tie flipped by float rounding shows up
+here), its 99.9th percentile, and the share of identical arg-max labels.
 """
 
 from __future__ import annotations
@@ -68,10 +69,12 @@ def main() -> None:
             ms = _median_ms(be, x, args.repeats)
             out = be(x)
             err = float(np.abs(out - ref).max())
+            p999 = float(np.quantile(np.abs(out - ref), 0.999))
             agree = float((out.argmax(-1) == ref.argmax(-1)).mean())
             rows.append((f"robotnet [{name}]", b, ms, base_ms / ms, err, agree))
             print(f"robotnet [{name:<11}] batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
-                  f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e}  labels identical {100 * agree:6.2f} %",
+                  f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e} (99.9 % {p999:.1e})  "
+                  f"labels identical {100 * agree:6.2f} %",
                   flush=True)
         if not args.skip_baselines:
             for name in BASELINES:

@@ -127,4 +127,4 @@ def test_auto_backend_never_picks_a_backend_that_breaks_parity(tmp_path, monkeyp
     auto.warmup((2, 64, 3))
     assert auto.report["chosen"] == "torch"
     assert auto.report["ms"]["onnxruntime"] < auto.report["ms"]["torch"]
-    assert auto.report["parity"]["onnxruntime"]["max_abs_logp"] > 1e-4
+    assert auto.report["parity"]["onnxruntime"]["p999_abs_logp"] > 1e-4

@@ -1,8 +1,11 @@
 """``--backend auto``: measure the available backends once, keep the fastest that keeps parity.
 
 For a model and an input shape, every candidate backend runs the same random batch; one whose
-log-probabilities differ from eager PyTorch by more than ``TOLERANCE`` or whose arg-max labels
-differ anywhere is never chosen. The choice and the timings are cached as JSON under
+arg-max labels differ anywhere from eager PyTorch's, or whose log-probabilities differ by more
+than ``TOLERANCE`` at more than 0.1 % of the values, is never chosen. (Not the maximum: in a kNN
+network a point whose k-th and (k+1)-th neighbours are almost equally far may pick the other one
+when a backend sums the distances in another order, which moves that point's output by up to
+~0.3 — the same input is then simply on the other side of a tie, not mis-computed.) The choice and the timings are cached as JSON under
 ``cache_root()/auto`` (keyed by the model's weights and the shape), so later runs skip the race.
 Backends that cannot be built here (a missing package or compiler) are skipped and reported.
 """
@@ -63,10 +66,10 @@ class AutoBackend:
             timings[name] = 1000.0 * statistics.median(times)
         ref = built["torch"](x)
         for name, be in built.items():
-            out = be(x)
-            err = float(np.abs(out - ref).max())
-            parity[name] = {"max_abs_logp": err, "labels_identical": bool((out.argmax(-1) == ref.argmax(-1)).all())}
-        ok = [n for n in built if parity[n]["max_abs_logp"] <= TOLERANCE and parity[n]["labels_identical"]]
+            diff = np.abs(be(x) - ref)
+            parity[name] = {"max_abs_logp": float(diff.max()), "p999_abs_logp": float(np.quantile(diff, 0.999)),
+                            "labels_identical": bool((be(x).argmax(-1) == ref.argmax(-1)).all())}
+        ok = [n for n in built if parity[n]["p999_abs_logp"] <= TOLERANCE and parity[n]["labels_identical"]]
         best = min(ok, key=lambda n: timings[n])
         self._built = built
         return {"chosen": best, "shape": list(shape), "ms": timings, "parity": parity, "skipped": skipped}

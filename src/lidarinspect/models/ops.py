@@ -12,7 +12,14 @@ __all__ = ["square_distance", "knn", "gather", "farthest_point_sample", "ball_qu
 
 
 def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Pairwise squared distances. Shapes: a (B, N, 3), b (B, M, 3) → (B, N, M)."""
+    """Pairwise squared distances. Shapes: a (B, N, 3), b (B, M, 3) → (B, N, M).
+
+    Both sets are first moved by the centroid of ``b`` (distances do not change): the expanded
+    form |a|² − 2a·b + |b|² loses ~|a|²·2⁻²⁴ to cancellation in float32, so small coordinates keep
+    near-equal neighbour distances apart (fewer kNN rank flips between backends).
+    """
+    centre = b.mean(1, keepdim=True)
+    a, b = a - centre, b - centre
     d = -2.0 * torch.matmul(a, b.transpose(1, 2))
     d = d + (a * a).sum(-1, keepdim=True) + (b * b).sum(-1).unsqueeze(1)
     return d.clamp_min(0.0)
