@@ -84,28 +84,28 @@ def _synthetic_laz(template: Path, dest: Path, n: int) -> None:
             k += 1
 
 
+def _stream_head(survey: Path, frames: int, work: Path) -> Path:
+    """The first ``frames`` frames of the survey's raw frames file (read here, not in the child,
+    so the streaming child's peak RSS is its own)."""
+    from lidarinspect.io.frames import Frames, read_frames_raw, write_frames
+
+    head = work / f"stream_head_{frames}.frames.npz"
+    if not head.is_file():
+        f = read_frames_raw(next(survey.parent.glob("*.frames.npz")))
+        angles = f.angles if f.angles.ndim == 1 else f.angles[:frames]
+        write_frames(Frames(f.ranges[:frames], angles, f.distance[:frames]), head)
+    return head
+
+
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     seg = Segmenter(threads=None, backend=backend)
     t0 = time.perf_counter()
     if case == "stream":
-        from lidarinspect.io.frames import write_frames
         from lidarinspect.segment.stream import frames_file_source, stream_to_file
 
-        src = next(path.parent.glob("*.frames.npz"))
-        head = out.with_suffix(".frames.npz")
-        rows = []
-        for i, row in frames_file_source(src):
-            rows.append(row)
-            if i + 1 >= frames:
-                break
-        import numpy as np
-
-        from lidarinspect.io.frames import Frames
-
-        joined = Frames(np.concatenate([r.ranges for r in rows]), rows[0].angles, np.concatenate([r.distance for r in rows]))
-        write_frames(joined, head)
+        head = path  # the first --stream-frames frames, cut by _stream_head in the parent
         t0 = time.perf_counter()
         seg.scene = "catenary"
         summary = stream_to_file(frames_file_source(head), out, seg)
@@ -160,7 +160,7 @@ def main() -> None:
         cases.append(("laz", paths["laz"], "local", "torch"))
     if args.dask:
         cases.append(("dask", paths["catenary"], "dask", "torch"))
-    cases.append(("stream", paths["catenary"], "local", "torch"))
+    cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch"))
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
     rows = []
@@ -182,7 +182,8 @@ def main() -> None:
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in runs):7.0f} MB"
               + (f"  mIoU {100 * runs[0]['miou']:.2f} %" if runs[0].get("miou") is not None else "")
               + (f"  latency/frame median {runs[0]['latency_ms']['median']} ms p95 {runs[0]['latency_ms']['p95']} ms"
-                 f" max {runs[0]['latency_ms']['max']} ms" if "latency_ms" in runs[0] else ""), flush=True)
+                 f" max {runs[0]['latency_ms']['max']} ms; {runs[0]['frames_per_second']:.0f} frames/s = real-time"
+                 f" x{runs[0]['frames_per_second'] / 25:.1f} at 25 Hz" if "latency_ms" in runs[0] else ""), flush=True)
     local = next((r for r in rows if r[0] == "catenary"), None)
     dask = next((r for r in rows if r[0] == "dask"), None)
     if dask is not None and local is not None:

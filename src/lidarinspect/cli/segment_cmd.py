@@ -34,7 +34,7 @@ def segment(
                                                "bag (LaserScan) or tcp://HOST:PORT (CoLa A LMDscandata); writes -o LAS/LAZ.")] = None,
     realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz (a bag at its stamps).")] = False,
     speed: Annotated[float, typer.Option(help="Robot speed (m/s) for d_i of telegrams without encoder.")] = 1.0,
-    emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames.")] = 4,
+    emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames (latency vs CPU).")] = 2,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
