@@ -1,7 +1,7 @@
 """Model runtime on every backend — seed 000 Figs. 9–10 on this machine.
 
     python benchmarks/runtime_bench.py [--points 1000] [--batches 1,16] [--repeats 10]
-        [--backends torch,compile,onnxruntime] [--threads 2]
+        [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16] [--threads 2]
 
 RobotNet (8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
@@ -37,7 +37,7 @@ def main() -> None:
     p.add_argument("--points", type=int, default=1000)
     p.add_argument("--batches", default="1,16")
     p.add_argument("--repeats", type=int, default=10)
-    p.add_argument("--backends", default="torch,compile,onnxruntime")
+    p.add_argument("--backends", default="torch,torch-compile,onnxruntime,openvino,openvino-bf16")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--skip-baselines", action="store_true")
     args = p.parse_args()
@@ -64,7 +64,7 @@ def main() -> None:
         ref = eager(x)
         base_ms = _median_ms(eager, x, args.repeats)
         for name, be in backends.items():
-            if b > 1 and name == "compile":
+            if b > 1 and name == "torch-compile":
                 be.warmup((b, args.points, 3))  # a new static shape: compiled before timing
             ms = _median_ms(be, x, args.repeats)
             out = be(x)

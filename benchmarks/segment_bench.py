@@ -1,7 +1,7 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--dask] [--stream-frames 1000] [--backends torch,compile] [--only catenary,laz]
+        [--dask] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:

@@ -44,13 +44,13 @@ def test_compiled_backend_matches_eager_and_pads_short_batches():
     out = compiled(short)  # padded to the warm-up batch of 3 internally, 2 rows back
     assert out.shape == (2, 64, 8)
     assert np.allclose(out, eager(short), atol=1e-4)
-    assert compiled.name == "compile"
+    assert compiled.name == "torch-compile" and make_backend("compile", model).name == "torch-compile"
 
 
 def test_compiled_backend_without_a_compiler_says_what_to_install(monkeypatch):
     monkeypatch.setattr(backends_module, "_cxx_compiler", lambda: None)
     with pytest.raises(MissingTool, match="C\\+\\+ compiler.*--backend torch"):
-        make_backend("compile", _model())
+        make_backend("torch-compile", _model())
 
 
 def test_onnxruntime_backend_matches_eager_and_caches_by_weights(tmp_path, monkeypatch):
@@ -95,7 +95,8 @@ def test_auto_backend_picks_a_parity_keeping_backend_and_caches_the_choice(tmp_p
     auto = make_backend("auto", model)
     auto.warmup((2, 64, 3))
     report = auto.report
-    assert report["chosen"] in ("torch", "onnxruntime") and set(report["ms"]) == {"torch", "onnxruntime"}
+    assert report["chosen"] in ("torch", "onnxruntime", "openvino")
+    assert set(report["ms"]) == {"torch", "onnxruntime", "openvino"}
     assert report["parity"][report["chosen"]]["labels_identical"] and auto.name == f"auto:{report['chosen']}"
     x = _batch(2)
     assert np.abs(auto(x) - TorchBackend(model)(x)).max() <= 1e-4
@@ -123,8 +124,23 @@ def test_auto_backend_never_picks_a_backend_that_breaks_parity(tmp_path, monkeyp
 
     monkeypatch.setattr(backends_module, "make_backend",
                         lambda name, model, **kw: FastButWrong(model) if name == "onnxruntime" else real(name, model, **kw))
-    auto = real("auto", _model())
+    auto = real("auto", _model(), candidates=("torch", "onnxruntime"))
     auto.warmup((2, 64, 3))
     assert auto.report["chosen"] == "torch"
     assert auto.report["ms"]["onnxruntime"] < auto.report["ms"]["torch"]
     assert auto.report["parity"]["onnxruntime"]["p999_abs_logp"] > 1e-4
+
+
+@pytest.mark.parametrize("name", ["openvino", "openvino-bf16"])
+def test_openvino_backend_f32_matches_eager_bf16_only_when_asked(name, tmp_path, monkeypatch):
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path))
+    model = _model()
+    be = make_backend(name, model)
+    x = _batch(2, n=80, seed=7)
+    out, ref = be(x), TorchBackend(model)(x)
+    assert out.shape == ref.shape == (2, 80, 8) and be.name == name
+    if name == "openvino":
+        assert np.quantile(np.abs(out - ref), 0.999) <= 1e-4
+        assert np.array_equal(out.argmax(-1), ref.argmax(-1))
+    else:
+        assert np.isfinite(out).all()  # reduced precision: runs, parity not promised

@@ -8,6 +8,6 @@ A backend turns a batch of samples into per-point log-probabilities:
 Imports ``models`` and ``core`` only.
 """
 
-from .backends import BACKENDS, Backend, CompiledBackend, TorchBackend, make_backend
+from .backends import ALIASES, BACKENDS, Backend, CompiledBackend, TorchBackend, make_backend
 
-__all__ = ["BACKENDS", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]
+__all__ = ["ALIASES", "BACKENDS", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]

@@ -25,8 +25,8 @@ from ._cache import cache_root, model_key
 
 __all__ = ["AutoBackend", "CANDIDATES", "TOLERANCE"]
 
-#: backends raced by 'auto' (the compiled one only when asked: its first compilation is slow)
-CANDIDATES = ("torch", "onnxruntime")
+#: backends raced by 'auto' (torch-compile only when asked: its first compilation is slow)
+CANDIDATES = ("torch", "onnxruntime", "openvino")
 #: max |Δ log-probability| against eager for a float32 backend to keep parity
 TOLERANCE = 1e-4
 

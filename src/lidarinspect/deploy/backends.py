@@ -14,10 +14,12 @@ import numpy as np
 
 from ..core.errors import MissingTool, ParameterError
 
-__all__ = ["BACKENDS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
+__all__ = ["BACKENDS", "ALIASES", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
-BACKENDS = ("torch", "compile", "onnxruntime", "auto")
+BACKENDS = ("torch", "torch-compile", "onnxruntime", "openvino", "openvino-bf16", "auto")
+#: other names accepted for a backend
+ALIASES = {"compile": "torch-compile"}
 
 
 class Backend(Protocol):
@@ -72,11 +74,11 @@ class CompiledBackend(TorchBackend):
     last batch of a survey does not trigger a second compilation. Needs a C++ compiler.
     """
 
-    name = "compile"
+    name = "torch-compile"
 
     def __init__(self, model: Any, device: str = "cpu", threads: int | None = None) -> None:
         if device == "cpu" and _cxx_compiler() is None:
-            raise MissingTool("backend 'compile' needs a C++ compiler (TorchInductor builds its kernels "
+            raise MissingTool("backend 'torch-compile' needs a C++ compiler (TorchInductor builds its kernels "
                                     "with it): install one (apt install g++) or use --backend torch")
         super().__init__(model, device=device, threads=threads)
         self._compiled = self._torch.compile(self.model, dynamic=False)
@@ -98,14 +100,19 @@ class CompiledBackend(TorchBackend):
 
 def make_backend(name: str, model: Any, **options: Any) -> Backend:
     """The backend ``name`` (see :data:`BACKENDS`) around a built model."""
+    name = ALIASES.get(name, name)
     if name == "torch":
         return TorchBackend(model, **options)
-    if name == "compile":
+    if name == "torch-compile":
         return CompiledBackend(model, **options)
     if name == "onnxruntime":
         from .onnxruntime_backend import OnnxRuntimeBackend
 
         return OnnxRuntimeBackend(model, **options)
+    if name in ("openvino", "openvino-bf16"):
+        from .openvino_backend import OpenVinoBackend
+
+        return OpenVinoBackend(model, precision="bf16" if name.endswith("bf16") else "f32", **options)
     if name == "auto":
         from .auto import AutoBackend
 

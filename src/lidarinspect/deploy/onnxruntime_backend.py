@@ -12,7 +12,7 @@ from ..core._atomic import atomic_path
 from ..core.errors import MissingDependency, ParameterError
 from ._cache import cache_root, model_key
 
-__all__ = ["OnnxRuntimeBackend", "OPSET"]
+__all__ = ["OnnxRuntimeBackend", "OPSET", "cached_onnx", "model_to_onnx"]
 
 OPSET = 17
 
@@ -28,6 +28,20 @@ def model_to_onnx(model: Any, channels: int, points: int = 512, opset: int = OPS
                           output_names=["logp"], dynamic_axes={"points": {0: "batch", 1: "n"},
                                                                "logp": {0: "batch", 1: "n"}})
     return buf.getvalue()
+
+
+def cached_onnx(model: Any, channels: int) -> Path:
+    """The ONNX file of ``model`` in the cache (exported now if the cache has none for its weights)."""
+    import torch
+
+    key = model_key(model, channels, OPSET, torch.__version__)
+    path = cache_root() / "onnx" / f"{type(model).__name__.lower()}-{key}.onnx"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data = model_to_onnx(model, channels)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(data)
+    return path
 
 
 class OnnxRuntimeBackend:
@@ -50,15 +64,7 @@ class OnnxRuntimeBackend:
         self.path: Path | None = None
 
     def _open(self, channels: int) -> None:
-        import torch
-
-        key = model_key(self.model, channels, OPSET, torch.__version__, self._ort.__version__)
-        path = cache_root() / "onnx" / f"{type(self.model).__name__.lower()}-{key}.onnx"
-        if not path.is_file():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            data = model_to_onnx(self.model, channels)
-            with atomic_path(path) as tmp:
-                tmp.write_bytes(data)
+        path = cached_onnx(self.model, channels)
         options = self._ort.SessionOptions()
         if self.threads is not None:
             options.intra_op_num_threads = int(self.threads)

@@ -21,7 +21,7 @@ import numpy as np
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
-from ..deploy import BACKENDS, make_backend
+from ..deploy import ALIASES, BACKENDS, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..preprocess.features import model_features
 from ._plan import SamplingPlan
@@ -79,7 +79,7 @@ class Segmenter:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
             raise ParameterError(f"batch_size must be >= 1, got {batch_size}")
-        if backend not in BACKENDS:
+        if backend not in BACKENDS and backend not in ALIASES:
             raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
         if not frame_spacing > 0:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
