@@ -71,7 +71,8 @@ def main() -> None:
             err = float(np.abs(out - ref).max())
             p999 = float(np.quantile(np.abs(out - ref), 0.999))
             agree = float((out.argmax(-1) == ref.argmax(-1)).mean())
-            rows.append((f"robotnet [{name}]", b, ms, base_ms / ms, err, agree))
+            exact = p999 <= 1e-4 and agree == 1.0  # parity kept: may count as "the best backend"
+            rows.append((f"robotnet [{name}]", b, ms, base_ms / ms, err, agree, exact))
             print(f"robotnet [{name:<11}] batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
                   f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e} (99.9 % {p999:.1e})  "
                   f"labels identical {100 * agree:6.2f} %",
@@ -81,10 +82,10 @@ def main() -> None:
                 net = create_model(name, num_classes=8, in_channels=3).eval()
                 be = make_backend("torch", net, threads=args.threads)
                 ms = _median_ms(be, x, args.repeats)
-                rows.append((f"{name} [torch]", b, ms, base_ms / ms, 0.0, 1.0))
-                best = min(r[2] for r in rows if r[1] == b and r[0].startswith("robotnet"))
+                rows.append((f"{name} [torch]", b, ms, base_ms / ms, 0.0, 1.0, True))
+                best = min(r[2] for r in rows if r[1] == b and r[0].startswith("robotnet") and r[6])
                 print(f"{name + ' [torch]':<22} batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
-                      f"best RobotNet is x{ms / best:6.2f} faster ({100 * (1 - best / ms):.2f} % less runtime)",
+                      f"best parity-keeping RobotNet is x{ms / best:6.2f} faster ({100 * (1 - best / ms):.2f} % less runtime)",
                       flush=True)
     print(f"median of {args.repeats} forwards, {args.threads} threads, torch {torch.__version__}")
 
