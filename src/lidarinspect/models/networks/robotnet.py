@@ -69,21 +69,27 @@ Choices where the paper is silent (and why)
    train and eval behave identically.
 10. Initialisation: Kaiming-normal (fan-in, ReLU gain) for the convolutions, zero biases, which
     keeps activations of this normalisation-free stack at a stable scale.
-11. Block's 2D convolution is evaluated in factored form (``Block.edge_features``): a kernel-1
-    convolution of [Δ_ij; f_j] equals W_Δ·Δ_ij + (W_f·f)_j, so W_f runs once per point rather
-    than once per (point, neighbour) pair. Same function and parameters, ~10× fewer MACs in
-    Block2 / Block3; the module is still an ``nn.Conv2d``.
+11. Block's 2D convolution and the local feature module's 1D convolution of the coordinate
+    differences are evaluated in factored form (``Block.aggregate``): a kernel-1 convolution is
+    linear, so W·[x_j − x_i; f_j] = (W_Δ·x + W_f·f)_j − (W_Δ·x)_i, and both run once per point
+    rather than once per (point, neighbour) pair; the k neighbour ranks are then summed one at a
+    time, so the (B, N, k, 64) pair tensors are never held. Same function and parameters (the
+    literal forms are kept and tested equal), ~3× faster on a 2-core CPU than the literal
+    form; the modules are still an ``nn.Conv2d`` / ``nn.Conv1d``. The depthwise kernels of the
+    DP modules run as per-rank products (not counted by FlopCounterMode: 0.35 M MACs at 300
+    points).
 12. Layout: every tensor is channels last ((B, N, C), (B, N, k, C)), the convention of
     ``models.ops``; the convolutions run as the equal matrix products on it (see
     ``_robotnet_parts``). The paper's final "transpose and reshape" (from the convolutions'
     (B, C, N) to (B·N, C) for the log-softmax and back) are then no-ops: log-softmax runs over the
     last axis of (B, N, C) directly (the legacy ONNX exporter also mis-exports the reshaped form).
 
-Size with 8 classes and 3 input channels: 161,586 parameters, 53.1 M MACs at 1 × 300 points
-(``lidarinspect.models.complexity``). Against the paper's claims (``benchmarks/complexity.py``):
-≥ 83 % fewer parameters than every baseline here (claim: ≥ 9.30 %), but only ~5 % fewer MACs than
-our ``pointnet2_ssg`` at 300 points (claim: ≥ 25 %). The three DP modules with the stated sizes
-alone cost 37.2 M MACs there (124 k per point), 89 % of that budget; our PointNet++ scales its
+Size with 8 classes and 3 input channels: 161,586 parameters, 47.6 M MACs at 1 × 300 points
+(``lidarinspect.models.complexity``; 53.1 M before the coordinate differences were factored too).
+Against the paper's claims (``benchmarks/complexity.py``): ≥ 83 % fewer parameters than every
+baseline here (claim: ≥ 9.30 %), but only ~15 % fewer MACs than our ``pointnet2_ssg`` at 300
+points (claim: ≥ 25 %). The three DP modules with the stated sizes
+alone cost ~37 M MACs there (123 k per point), ~78 % of that budget; our PointNet++ scales its
 sampled centres with N (N/4 …), whereas the reference samples 1024/256/64/16 whatever N is.
 """
 
