@@ -277,3 +277,17 @@ def test_writers_refuse_existing_paths_and_streams(tmp_path):
     io.write(cloud, tmp_path / "x.bag")
     io.write(cloud[:10], tmp_path / "x.bag")
     assert len(io.read(tmp_path / "x.bag")) == 10
+
+
+def test_read_bag_frames_gives_the_raw_frames_and_refuses_pointcloud2(tmp_path):
+    from lidarinspect.io.bag import read_bag_frames
+
+    fr = _scan_frames()
+    write_laserscan_bag(fr, tmp_path / "run.bag")
+    got = read_bag_frames(tmp_path / "run.bag")
+    assert got.ranges.shape == fr.ranges.shape
+    np.testing.assert_allclose(got.ranges, fr.ranges, atol=1e-5, equal_nan=True)
+    np.testing.assert_allclose(got.distance, fr.distance, atol=1e-6)
+    write_bag(_extra_cloud(n=300), tmp_path / "points.bag")
+    with pytest.raises(ReadError, match=r"points\.bag.*LaserScan"):
+        read_bag_frames(tmp_path / "points.bag")
