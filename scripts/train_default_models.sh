@@ -4,7 +4,7 @@
 #   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
-# About an hour on 2 cores. Work files go to ${WORK:-runs/default_models}.
+# About 80 minutes on 2 cores. Work files go to ${WORK:-runs/default_models}.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LI=.venv/bin/lidarinspect
@@ -13,14 +13,15 @@ WORK=${WORK:-runs/default_models}
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$WORK"
 
-# -- robotnet-catenary: 12 x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test --------------------
+# -- robotnet-catenary: 20 x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test --------------------
 CAT="$WORK/catenary"
 $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CAT" > "$WORK/sim_catenary.log"
+$LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
 $LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$CAT" >> "$WORK/sim_catenary.log"
 $LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CAT" >> "$WORK/sim_catenary.log"
 t0=$(date +%s)
 $LI train --data "$CAT" --model robotnet --points 512 --frames-per-window 150 --adaptive-windows \
-    --batch-size 16 --epochs 20 --lr 0.003 --class-weights sqrt-inverse-frequency \
+    --batch-size 16 --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency \
     --out "$WORK/robotnet-catenary" --no-progress
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
