@@ -55,14 +55,14 @@ def predict_blocks(seg: Segmenter, scene: str, tile: BlockTile,
     return pred.labels, pred.logp[tile.shared], pred.votes[tile.shared], pred.samples, pred.seconds
 
 
-def _bounds(chunks: Iterator[PointCloud]) -> tuple[np.ndarray, np.ndarray, int, dict[str, np.dtype]]:
+def _bounds(chunks: Iterator[PointCloud]) -> tuple[np.ndarray, np.ndarray, int, dict[str, tuple]]:
     lo, hi, n, dtypes = np.full(3, np.inf), np.full(3, -np.inf), 0, {}
     for chunk in chunks:
         if len(chunk) == 0:
             continue
         lo, hi = np.minimum(lo, chunk.xyz.min(axis=0)), np.maximum(hi, chunk.xyz.max(axis=0))
         n += len(chunk)
-        dtypes = dtypes or {k: np.asarray(v).dtype for k, v in chunk.fields.items()}
+        dtypes = dtypes or {k: (np.asarray(v).dtype, np.asarray(v).shape[1:]) for k, v in chunk.fields.items()}
     return lo, hi, n, dtypes
 
 
@@ -103,7 +103,7 @@ def label_xy_tiles(read: Callable[[], Iterator[PointCloud]], seg: Segmenter, sce
     tx0, tx1 = _ranges(x0, x1, tile_blocks)
     ty0, ty1 = _ranges(y0, y1, tile_blocks)
     keep = [f for f in plan.features if f not in ("xyz", "room_xyz") and f in dtypes]
-    record = np.dtype([("i", "<i8"), ("xyz", "<f8", (3,)), *[(f, dtypes[f]) for f in keep]])
+    record = np.dtype([("i", "<i8"), ("xyz", "<f8", (3,)), *[(f, *dtypes[f]) for f in keep]])  # rgb: (3,)
     with tempfile.TemporaryDirectory(prefix="lidarinspect-tiles-", dir=workdir) as tmp:
         tiles, shared_idx, offset = _spill(read(), Path(tmp), record, keep, (tx0, tx1, ty0, ty1))
         shared_logp = np.zeros((len(shared_idx), len(ckpt.schema)), dtype=np.float32)
@@ -164,7 +164,7 @@ def _spill(chunks: Iterator[PointCloud], folder: Path, record: np.dtype, keep: l
         rec["i"] = np.arange(start, start + m)
         rec["xyz"] = chunk.xyz
         for f in keep:
-            rec[f] = np.asarray(chunk.fields[f]).reshape(-1)
+            rec[f] = np.asarray(chunk.fields[f]).reshape(m, *record[f].shape)
         a_first, a_last = _span(chunk.xyz[:, 0], tx0, tx1)
         b_first, b_last = _span(chunk.xyz[:, 1], ty0, ty1)
         multi = (a_last > a_first) | (b_last > b_first)
