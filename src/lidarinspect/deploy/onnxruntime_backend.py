@@ -12,7 +12,7 @@ from ..core._atomic import atomic_path
 from ..core.errors import MissingDependency, ParameterError
 from ._cache import cache_root, model_key
 
-__all__ = ["OnnxRuntimeBackend", "OPSET", "cached_onnx", "model_to_onnx"]
+__all__ = ["GraphBackend", "OnnxRuntimeBackend", "OPSET", "cached_onnx", "model_to_onnx"]
 
 OPSET = 17
 
@@ -44,7 +44,35 @@ def cached_onnx(model: Any, channels: int) -> Path:
     return path
 
 
-class OnnxRuntimeBackend:
+class GraphBackend:
+    """A backend that runs the model's cached ONNX graph: opened on the first batch (its channel
+    count is known then), and the batch checked on every call. Subclasses give ``_open`` / ``_run``."""
+
+    name = "graph"
+    _channels: int | None = None
+
+    def _open(self, channels: int) -> None:
+        raise NotImplementedError
+
+    def _run(self, batch: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, batch: np.ndarray) -> np.ndarray:
+        batch = np.ascontiguousarray(batch, dtype=np.float32)
+        if batch.ndim != 3:
+            raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
+        if self._channels is None:
+            self._open(batch.shape[2])
+            self._channels = batch.shape[2]
+        elif batch.shape[2] != self._channels:
+            raise ParameterError(f"this backend was built for {self._channels} input channels, got {batch.shape[2]}")
+        return self._run(batch)
+
+    def warmup(self, shape: tuple[int, int, int]) -> None:
+        self(np.zeros(shape, dtype=np.float32))
+
+
+class OnnxRuntimeBackend(GraphBackend):
     """The model through ONNX Runtime (CPU). The ONNX graph is exported on the first batch (its
     channel count is known then) and cached under ``cache_root()/onnx`` by a hash of the weights."""
 
@@ -70,21 +98,11 @@ class OnnxRuntimeBackend:
             options.intra_op_num_threads = int(self.threads)
         options.graph_optimization_level = self._ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         self._session = self._ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-        self.path, self._channels = path, channels
+        self.path = path
 
-    def __call__(self, batch: np.ndarray) -> np.ndarray:
-        batch = np.ascontiguousarray(batch, dtype=np.float32)
-        if batch.ndim != 3:
-            raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
-        if self._session is None:
-            self._open(batch.shape[2])
-        elif batch.shape[2] != self._channels:
-            raise ParameterError(f"this backend was built for {self._channels} input channels, got {batch.shape[2]}")
+    def _run(self, batch: np.ndarray) -> np.ndarray:
         (out,) = self._session.run(None, {"points": batch})
         return out
-
-    def warmup(self, shape: tuple[int, int, int]) -> None:
-        self(np.zeros(shape, dtype=np.float32))
 
     def __repr__(self) -> str:
         return f"OnnxRuntimeBackend(model={type(self.model).__name__}, path={self.path})"

@@ -12,14 +12,14 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import MissingDependency, ParameterError
-from .onnxruntime_backend import cached_onnx
+from .onnxruntime_backend import GraphBackend, cached_onnx
 
 __all__ = ["OpenVinoBackend", "PRECISIONS"]
 
 PRECISIONS = ("f32", "bf16")
 
 
-class OpenVinoBackend:
+class OpenVinoBackend(GraphBackend):
     """The model through OpenVINO Runtime on the CPU, at ``precision`` (f32 or bf16)."""
 
     name = "openvino"
@@ -46,20 +46,10 @@ class OpenVinoBackend:
         if self.threads is not None:
             config["INFERENCE_NUM_THREADS"] = int(self.threads)
         compiled = self._ov.Core().compile_model(str(path), "CPU", config)
-        self._request, self._channels, self.path = compiled.create_infer_request(), channels, path
+        self._request, self.path = compiled.create_infer_request(), path
 
-    def __call__(self, batch: np.ndarray) -> np.ndarray:
-        batch = np.ascontiguousarray(batch, dtype=np.float32)
-        if batch.ndim != 3:
-            raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
-        if self._request is None:
-            self._open(batch.shape[2])
-        elif batch.shape[2] != self._channels:
-            raise ParameterError(f"this backend was built for {self._channels} input channels, got {batch.shape[2]}")
+    def _run(self, batch: np.ndarray) -> np.ndarray:
         return np.array(self._request.infer({0: batch})[0], dtype=np.float32, copy=True)
-
-    def warmup(self, shape: tuple[int, int, int]) -> None:
-        self(np.zeros(shape, dtype=np.float32))
 
     def __repr__(self) -> str:
         return f"OpenVinoBackend(model={type(self.model).__name__}, precision={self.precision!r})"
