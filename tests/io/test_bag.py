@@ -291,3 +291,5 @@ def test_read_bag_frames_gives_the_raw_frames_and_refuses_pointcloud2(tmp_path):
     write_bag(_extra_cloud(n=300), tmp_path / "points.bag")
     with pytest.raises(ReadError, match=r"points\.bag.*LaserScan"):
         read_bag_frames(tmp_path / "points.bag")
+    with pytest.raises(ParameterError, match="max_messages"):
+        read_bag_frames(tmp_path / "run.bag", max_messages=0)

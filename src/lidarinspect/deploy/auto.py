@@ -66,9 +66,10 @@ class AutoBackend:
             timings[name] = 1000.0 * statistics.median(times)
         ref = built["torch"](x)
         for name, be in built.items():
-            diff = np.abs(be(x) - ref)
+            out = be(x)
+            diff = np.abs(out - ref)
             parity[name] = {"max_abs_logp": float(diff.max()), "p999_abs_logp": float(np.quantile(diff, 0.999)),
-                            "labels_identical": bool((be(x).argmax(-1) == ref.argmax(-1)).all())}
+                            "labels_identical": bool((out.argmax(-1) == ref.argmax(-1)).all())}
         ok = [n for n in built if parity[n]["p999_abs_logp"] <= TOLERANCE and parity[n]["labels_identical"]]
         best = min(ok, key=lambda n: timings[n])
         self._built = built

@@ -48,6 +48,13 @@ def bag_topics(source: Any) -> dict[str, str]:
 
 
 # -- reading ------------------------------------------------------------------------------------
+def _check_limits(speed: float | None, max_messages: int | None) -> None:
+    if max_messages is not None and (not isinstance(max_messages, (int, np.integer)) or max_messages < 1):
+        raise ParameterError(f"max_messages must be a whole number >= 1, got {max_messages!r}")
+    if speed is not None and not math.isfinite(speed):
+        raise ParameterError(f"speed must be a finite number of m/s, got {speed!r}")
+
+
 def read_bag(
     source: Any,
     topic: str | None = None,
@@ -76,10 +83,7 @@ def read_bag(
         ReadError: a damaged or truncated bag.
     """
     k = _check_average(average)
-    if max_messages is not None and (not isinstance(max_messages, (int, np.integer)) or max_messages < 1):
-        raise ParameterError(f"max_messages must be a whole number >= 1, got {max_messages!r}")
-    if speed is not None and not math.isfinite(speed):
-        raise ParameterError(f"speed must be a finite number of m/s, got {speed!r}")
+    _check_limits(speed, max_messages)
     name = os.fspath(source) if not hasattr(source, "read") else "<stream>"
     with open_bag(source) as reader:
         topics = topic_types(reader)
@@ -113,6 +117,7 @@ def read_bag_frames(
     Same arguments and errors as :func:`read_bag`; a PointCloud2 topic is refused (it holds
     no frames), naming the bag.
     """
+    _check_limits(speed, max_messages)
     name = os.fspath(source) if not hasattr(source, "read") else "<stream>"
     with open_bag(source) as reader:
         topics = topic_types(reader)
