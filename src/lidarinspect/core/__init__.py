@@ -1,4 +1,4 @@
-"""Core data model: :class:`PointCloud`, class schemas and the error tree. Imports nothing else of ours."""
+"""Core data model: :class:`PointCloud`, :class:`LabelledMesh`, class schemas and the error tree. Imports nothing else of ours."""
 
 from .errors import (
     LidarInspectError,
@@ -9,11 +9,13 @@ from .errors import (
     ParameterError,
     PointCloudError,
     ReadError,
+    RegistrationError,
     SchemaMismatch,
     TopicNotFound,
     UnsupportedFormat,
     WriteError,
 )
+from .mesh import LabelledMesh
 from .pointcloud import FIELD_DTYPES, PointCloud, auto_offset
 from .schema import (
     CATENARY,
@@ -28,6 +30,7 @@ from .schema import (
 
 __all__ = [
     "PointCloud",
+    "LabelledMesh",
     "FIELD_DTYPES",
     "auto_offset",
     "ClassInfo",
@@ -40,6 +43,7 @@ __all__ = [
     "register_schema",
     "LidarInspectError",
     "ReadError",
+    "RegistrationError",
     "TopicNotFound",
     "NonFiniteError",
     "WriteError",

@@ -17,7 +17,8 @@ the CLI prints them as one line and maps each class to an exit code.
     ├── PointCloudError        arrays of the wrong shape, dtype or length
     ├── ParameterError         an option value is out of range or malformed
     ├── MissingDependency      an optional extra is not installed (also ImportError)
-    └── MissingTool            a system program (a C++ compiler, a browser) is not installed
+    ├── MissingTool            a system program (a C++ compiler, a browser) is not installed
+    └── RegistrationError      a scan could not be aligned with its design (no wrong answer given)
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ __all__ = [
     "ParameterError",
     "MissingDependency",
     "MissingTool",
+    "RegistrationError",
 ]
 
 
@@ -134,3 +136,11 @@ class MissingTool(LidarInspectError):
     """A system program is not installed; the message says how to install it or what to use instead."""
 
     exit_code = 10
+
+
+class RegistrationError(LidarInspectError):
+    """Registration of a scan to its design did not converge; the message gives the fitness reached
+    and what to try (``--no-register`` when the scan is already in design coordinates, a coarser voxel,
+    a rough initial pose)."""
+
+    exit_code = 11

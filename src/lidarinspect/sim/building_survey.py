@@ -15,7 +15,9 @@ requested stage, drives the robot through it (:mod:`.robot_path`) with a VLP-16
 
 :func:`write_building_survey` writes ``<name>.las`` (as-built scan), ``design.las`` (the
 design cloud, shared by every stage of one building in the folder) with
-``design.elements.json`` (the elements table), ``<name>.truth.json`` and ``<name>.poses.npz``.
+``design.elements.json`` (the elements table), ``design.glb`` (the design as a mesh, one node
+per element: every surface, also those hidden at this stage, for :mod:`lidarinspect.progress`),
+``<name>.truth.json`` and ``<name>.poses.npz``.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ from .building import (
 from .robot_path import OdometryDrift, merge_scans, odometry_poses, plan_path
 from .vlp16 import VLP16
 
-__all__ = ["BuildingSurvey", "simulate_building_survey", "write_building_survey", "sample_design", "design_fingerprint"]
+__all__ = ["BuildingSurvey", "simulate_building_survey", "write_building_survey", "sample_design", "design_fingerprint",
+           "write_design_glb"]
 
 _EPS = 0.005  # m: how far off a surface the air test looks
 
@@ -111,6 +114,21 @@ def sample_design(design: BuildingDesign, spacing: float = 0.02, seed: int = 0, 
     fields = {"label": mesh.label[src[face]], "element_id": mesh.element[src[face]], "normal": nrm.astype(np.float32)}
     return PointCloud(pts, fields=fields, schema="s3dis",
                       metadata={"source": "design", "spacing": spacing, "surfaces": surfaces})
+
+
+def write_design_glb(design: BuildingDesign, path: Any) -> None:
+    """The design as a GLB scene (metres): one node per element named ``"<kind> #<id> <name>"``, so a
+    mesh reader gets each element's class from its name and its id from ``#<id>`` — the seed's
+    CAD → mesh route to a reference cloud. Written to a temporary name, then renamed."""
+    import trimesh
+
+    scene = trimesh.Scene()
+    for e in design.elements:
+        m = e.mesh
+        name = f"{e.kind} #{e.id} {e.name}"
+        scene.add_geometry(trimesh.Trimesh(m.vertices, m.faces, process=False), node_name=name, geom_name=name)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(scene.export(file_type="glb"))
 
 
 def _split(tri: np.ndarray, max_area: float) -> tuple[np.ndarray, np.ndarray]:
@@ -272,7 +290,8 @@ def write_building_survey(survey: BuildingSurvey, folder: Any, name: str, design
         raise ParameterError(f"name must be a plain file stem, got {name!r}")
     paths = {
         "scan": folder / f"{name}.las", "design": folder / f"{design_name}.las",
-        "elements": folder / f"{design_name}.elements.json", "truth": folder / f"{name}.truth.json",
+        "elements": folder / f"{design_name}.elements.json", "design_mesh": folder / f"{design_name}.glb",
+        "truth": folder / f"{name}.truth.json",
         "poses": folder / f"{name}.poses.npz",
     }
     fp = survey.meta["fingerprint"]
@@ -294,6 +313,7 @@ def write_building_survey(survey: BuildingSurvey, folder: Any, name: str, design
         write_las(survey.scan, tmp["scan"])
         write_las(survey.design, tmp["design"])
         tmp["elements"].write_text(json.dumps(elements, indent=1))
+        write_design_glb(survey.building, tmp["design_mesh"])
         tmp["truth"].write_text(json.dumps(truth, indent=1))
         with open(tmp["poses"], "wb") as fh:
             np.savez(fh, **{k: np.asarray(v) for k, v in survey.poses.items()})

@@ -1,0 +1,36 @@
+"""Construction progress (seed 001, ConstructEye): what is built, what is missing, what is out of place.
+
+Design → :mod:`.reference` (meshes, URDF / SDF, IFC, labelled clouds → labelled reference
+cloud) → :mod:`.register` (FPFH + RANSAC, point-to-plane ICP) → scan labels (the scan's own,
+the shipped indoor model, or none) → :mod:`.compare` (per class, per element, completion %,
+deviation, extra objects; :mod:`.visibility` decides what the robot could see) →
+:mod:`.report` (JSON, Markdown, HTML with plots). :func:`run_progress` does all of it.
+"""
+
+from ._design import DesignModel, class_from_name
+from .compare import CompareOptions, ProgressResult, compare
+from .pipeline import ProgressRun, run_progress
+from .reference import Reference, load_reference, reference_from_cloud, sample_mesh, save_reference
+from .register import Registration, register, rigid_transform, transform_error
+from .visibility import load_trajectory, observable
+
+__all__ = [
+    "DesignModel",
+    "class_from_name",
+    "Reference",
+    "load_reference",
+    "reference_from_cloud",
+    "sample_mesh",
+    "save_reference",
+    "Registration",
+    "register",
+    "rigid_transform",
+    "transform_error",
+    "CompareOptions",
+    "ProgressResult",
+    "compare",
+    "load_trajectory",
+    "observable",
+    "ProgressRun",
+    "run_progress",
+]

@@ -1,0 +1,263 @@
+"""Scan-vs-design comparison: per class, per element, completion %, deviation, extra objects.
+
+:func:`compare` takes a scan already in design coordinates (see :mod:`.register`), its class
+labels (from the scan file, a model, or none for a geometry-only comparison) and a
+:class:`~.reference.Reference`, and returns a :class:`ProgressResult`:
+
+* **per class** — the seed-001 message fields: class name, colour, reference points, scan
+  points, present / missing; plus elements built / partial / missing and completion %;
+* **per element** — coverage (share of the element's design points with a scan point within
+  ``tolerance`` that is attributed to the element — its nearest design point is the element's
+  — and, with ``match='class'``, has the element's class), completion and status
+  (:mod:`._elements`), deviation;
+* **completion %** per class and overall, area-weighted (design points are area-uniform, so
+  point counts are areas); elements that were not observable are left out and reported;
+* **deviation** — per scan point, the distance to the design: ``'c2c'`` (nearest design
+  point, CloudCompare's C2C) or ``'plane'`` (distance to the nearest design point's tangent
+  plane, the default: no sampling error on flat surfaces); per element mean / p95 / max;
+* **extra objects** — clusters of scan points farther than ``extra_distance`` from every
+  design point; one whose class matches a missing element of similar size nearby is reported
+  ``out_of_place`` with that element and its offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import ParameterError, PointCloudError
+from ..core.schema import IGNORE, S3DIS
+from ._elements import element_status
+from ._extras import extra_objects
+from .reference import Reference
+from .visibility import observable
+
+__all__ = ["CompareOptions", "ProgressResult", "compare"]
+
+
+@dataclass(frozen=True)
+class CompareOptions:
+    """Tolerances and thresholds of :func:`compare` (metres, shares in [0, 1])."""
+
+    tolerance: float = 0.05
+    match: str = "class"  # 'class': a covering scan point must have the element's class too; 'geometry': not
+    extra_distance: float = 0.20
+    deviation: str = "plane"  # or 'c2c'
+    bin_height: float | None = None  # default: tolerance
+    bin_present: float = 0.25
+    built_above: float = 0.95
+    missing_below: float = 0.05
+    min_observable: int = 20
+    analysis_voxel: float = 0.1
+    fov_deg: tuple[float, float] = (-15.0, 15.0)
+    max_range: float = 100.0
+    min_extra_points: int = 50
+    extra_voxel: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not self.tolerance > 0 or not self.extra_distance >= self.tolerance:
+            raise ParameterError(f"need tolerance > 0 and extra_distance >= tolerance, got {self.tolerance}, {self.extra_distance}")
+        if self.match not in ("class", "geometry"):
+            raise ParameterError(f"match must be 'class' or 'geometry', got {self.match!r}")
+        if self.deviation not in ("plane", "c2c"):
+            raise ParameterError(f"deviation must be 'plane' or 'c2c', got {self.deviation!r}")
+
+
+@dataclass
+class ProgressResult:
+    """What :func:`compare` found. ``deviation`` / ``nearest_element`` are per scan point."""
+
+    classes: list[dict[str, Any]]
+    elements: list[dict[str, Any]]
+    completion: dict[str, Any]
+    deviation_summary: dict[str, float]
+    extras: list[dict[str, Any]]
+    options: dict[str, Any]
+    deviation: np.ndarray = field(repr=False)
+    nearest_element: np.ndarray = field(repr=False)
+    extra_cluster: np.ndarray = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"completion": self.completion, "classes": self.classes, "elements": self.elements,
+                "deviation": self.deviation_summary, "extras": self.extras, "options": self.options}
+
+    def element(self, eid: int) -> dict[str, Any]:
+        for e in self.elements:
+            if e["id"] == eid:
+                return e
+        raise KeyError(eid)
+
+
+def _covered(scan_xyz: np.ndarray, scan_labels: np.ndarray | None, scan_el: np.ndarray, ref_xyz: np.ndarray,
+             ref_labels: np.ndarray, ref_el: np.ndarray, tol: float, match: str) -> np.ndarray:
+    """Design points with a scan point within ``tol`` that is attributed to the same element (its nearest
+    design point belongs to it) and, with ``match='class'`` and scan labels, has the element's class."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(len(ref_xyz), bool)
+    r_order = np.argsort(ref_el, kind="stable")
+    r_ids, r_starts = np.unique(ref_el[r_order], return_index=True)
+    r_ends = np.append(r_starts[1:], len(r_order))
+    s_order = np.argsort(scan_el, kind="stable")
+    s_ids, s_starts = np.unique(scan_el[s_order], return_index=True)
+    s_of = dict(zip(s_ids.tolist(), zip(s_starts.tolist(), np.append(s_starts[1:], len(s_order)).tolist(), strict=True), strict=True))
+    for e, a, b in zip(r_ids.tolist(), r_starts.tolist(), r_ends.tolist(), strict=True):
+        if e not in s_of:
+            continue
+        r_idx = r_order[a:b]
+        s_idx = s_order[slice(*s_of[e])]
+        if match == "class" and scan_labels is not None:
+            s_idx = s_idx[scan_labels[s_idx] == ref_labels[r_idx[0]]]
+        if not len(s_idx):
+            continue
+        d, _ = cKDTree(scan_xyz[s_idx]).query(ref_xyz[r_idx], distance_upper_bound=tol)
+        out[r_idx] = np.isfinite(d)
+    return out
+
+
+def _ambiguous(ref_xyz: np.ndarray, ref_el: np.ndarray, tol: float) -> np.ndarray:
+    """Design points within ``tol`` of another element's design point (contact faces: a bookcase's back on
+    its wall, a door in its frame). A scan point there cannot tell which element it shows, so they are
+    evidence for neither."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(len(ref_xyz), bool)
+    order = np.argsort(ref_el, kind="stable")
+    ids, starts = np.unique(ref_el[order], return_index=True)
+    ends = np.append(starts[1:], len(order))
+    xs = np.argsort(ref_xyz[:, 0], kind="stable")
+    x_sorted = ref_xyz[xs, 0]
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        idx = order[a:b]
+        lo, hi = ref_xyz[idx].min(0) - tol, ref_xyz[idx].max(0) + tol
+        cand = xs[np.searchsorted(x_sorted, lo[0]) : np.searchsorted(x_sorted, hi[0], side="right")]
+        p = ref_xyz[cand]
+        cand = cand[np.all((p[:, 1:] >= lo[1:]) & (p[:, 1:] <= hi[1:]), axis=1) & (ref_el[cand] != ref_el[idx[0]])]
+        if not len(cand):
+            continue
+        d, j = cKDTree(ref_xyz[idx]).query(ref_xyz[cand], distance_upper_bound=tol)
+        hit = np.isfinite(d)
+        out[cand[hit]] = True
+        out[idx[j[hit]]] = True
+    return out
+
+
+def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_xyz: np.ndarray,
+                opt: CompareOptions) -> np.ndarray:
+    """Observability of one representative per (element, analysis voxel), spread to its points."""
+    key = np.floor((ref_xyz - ref_xyz.min(0)) / opt.analysis_voxel).astype(np.int64)
+    groups, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
+    seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range)
+    return seen[inverse.reshape(-1)]
+
+
+def _stats(v: np.ndarray) -> dict[str, float]:
+    if not len(v):
+        return {"points": 0, "mean": None, "p95": None, "max": None}
+    return {"points": int(len(v)), "mean": round(float(v.mean()), 5), "p95": round(float(np.percentile(v, 95)), 5),
+            "max": round(float(v.max()), 5)}
+
+
+def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = None,
+            options: CompareOptions | None = None) -> ProgressResult:
+    """Compare a scan (design coordinates) with a reference (see the module doc).
+
+    ``sensors``: (m, 3) sensor positions of the survey (:func:`.visibility.load_trajectory`);
+    without them every design point counts as observable.
+
+    Shapes:
+        scan_xyz: (n, 3) float, absolute metres; scan_labels: (n,) int or None
+    """
+    from scipy.spatial import cKDTree
+
+    opt = options or CompareOptions()
+    sxyz = np.asarray(scan_xyz, np.float64)
+    if sxyz.ndim != 2 or sxyz.shape[1] != 3 or not len(sxyz):
+        raise PointCloudError(f"scan_xyz must be (n, 3) with n >= 1, got shape {sxyz.shape}")
+    slab = None if scan_labels is None else np.asarray(scan_labels).reshape(-1)
+    if slab is not None and len(slab) != len(sxyz):
+        raise PointCloudError(f"scan_labels has {len(slab)} values for {len(sxyz)} points")
+    rxyz, rlab = ref.cloud.points, np.asarray(ref.cloud.label)
+    reid = np.asarray(ref.cloud.fields["element_id"], np.int64)
+    if sensors is not None:
+        seen = _observable(rxyz, reid, np.asarray(sensors, np.float64).reshape(-1, 3), sxyz, opt)
+    else:
+        seen = np.ones(len(rxyz), bool)
+    # deviation: nearest design point of every scan point
+    dist, nearest = cKDTree(rxyz).query(sxyz, workers=-1)
+    dev = dist
+    if opt.deviation == "plane" and "normal" in ref.cloud.fields:
+        n = np.asarray(ref.cloud.fields["normal"], np.float64)[nearest]
+        dev = np.abs(np.einsum("ij,ij->i", sxyz - rxyz[nearest], n))
+    attributed = dist <= opt.extra_distance
+    near_el = np.where(attributed, reid[nearest], -1)
+    covered = _covered(sxyz, slab, np.where(dist <= opt.tolerance, reid[nearest], -1), rxyz, rlab, reid,
+                       opt.tolerance, opt.match)
+    ambiguous = _ambiguous(rxyz, reid, opt.tolerance)
+    covered &= ~ambiguous
+    seen &= ~ambiguous
+    elements = _element_rows(ref, rxyz, reid, covered, seen, near_el, dev, opt)
+    extras, cluster = extra_objects(sxyz, slab, ~attributed, dist, elements, ref, opt.extra_voxel, opt.min_extra_points)
+    classes, completion = _class_rows(ref, rlab, slab, elements)
+    dev_summary = {**_stats(dev[attributed]), "method": opt.deviation, "unattributed_points": int((~attributed).sum())}
+    return ProgressResult(classes, elements, completion, dev_summary, extras,
+                          {k: (list(v) if isinstance(v, tuple) else v) for k, v in opt.__dict__.items()},
+                          dev.astype(np.float32), near_el.astype(np.int32), cluster)
+
+
+def _element_rows(ref: Reference, rxyz: np.ndarray, reid: np.ndarray, covered: np.ndarray, seen: np.ndarray,
+                  near_el: np.ndarray, dev: np.ndarray, opt: CompareOptions) -> list[dict[str, Any]]:
+    order = np.argsort(reid, kind="stable")
+    ids, starts = np.unique(reid[order], return_index=True)
+    ends = np.append(starts[1:], len(order))
+    s_order = np.argsort(near_el, kind="stable")
+    s_ids, s_starts = np.unique(near_el[s_order], return_index=True)
+    s_ends = np.append(s_starts[1:], len(s_order))
+    scan_of = {int(i): s_order[a:b] for i, a, b in zip(s_ids, s_starts, s_ends, strict=True) if i >= 0}
+    rows = []
+    for i, a, b in zip(ids, starts, ends, strict=True):
+        idx = order[a:b]
+        meta = ref.elements.get(int(i), {"class": int(np.bincount(np.asarray(ref.cloud.label)[idx]).argmax())})
+        st = element_status(rxyz[idx, 2], covered[idx], seen[idx], bin_height=opt.bin_height or opt.tolerance,
+                            bin_present=opt.bin_present, built_above=opt.built_above,
+                            missing_below=opt.missing_below, min_observable=opt.min_observable)
+        lo, hi = rxyz[idx].min(0), rxyz[idx].max(0)
+        cls = int(meta["class"])
+        rows.append({"id": int(i), "class": cls, "class_name": S3DIS.name_of(cls) if cls != IGNORE else "unmapped",
+                     "name": meta.get("name", f"element {int(i)}"), "kind": meta.get("kind", ""),
+                     "area": meta.get("area"), "bbox_min": [round(float(v), 4) for v in lo],
+                     "bbox_max": [round(float(v), 4) for v in hi], **st,
+                     "deviation": _stats(dev[scan_of.get(int(i), np.zeros(0, np.int64))])})
+    return rows
+
+
+def _class_rows(ref: Reference, rlab: np.ndarray, slab: np.ndarray | None,
+                elements: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    ref_counts = np.bincount(rlab, minlength=256)
+    scan_counts = np.bincount(slab.astype(np.int64), minlength=256) if slab is not None else None
+    rows, num_all, den_all, unobs_all = [], 0.0, 0.0, 0.0
+    for c in range(len(S3DIS)):
+        els = [e for e in elements if e["class"] == c]
+        if not ref_counts[c] and (scan_counts is None or not scan_counts[c]):
+            continue
+        obs = [e for e in els if e["completion"] is not None]
+        num = sum(e["design_points"] * e["completion"] for e in obs)
+        den = sum(e["design_points"] for e in obs)
+        unobs = sum(e["design_points"] for e in els if e["completion"] is None)
+        num_all, den_all, unobs_all = num_all + num, den_all + den, unobs_all + unobs
+        n_scan = int(scan_counts[c]) if scan_counts is not None else None
+        info = S3DIS.classes[c]
+        rows.append({
+            "class": c, "class_name": info.name, "color": list(info.color), "reference_points": int(ref_counts[c]),
+            "scan_points": n_scan, "present": (n_scan > 0) if n_scan is not None else any(e["status"] in ("built", "partial") for e in els),
+            "elements": len(els), **{s: sum(1 for e in els if e["status"] == s) for s in ("built", "partial", "missing", "unobserved")},
+            "completion_pct": round(100 * num / den, 2) if den else None,
+            "unobserved_share": round(unobs / (den + unobs), 4) if den + unobs else 0.0,
+        })
+    overall = {"completion_pct": round(100 * num_all / den_all, 2) if den_all else None,
+               "unobserved_share": round(unobs_all / (den_all + unobs_all), 4) if den_all + unobs_all else 0.0,
+               "elements": len(elements),
+               **{s: sum(1 for e in elements if e["status"] == s) for s in ("built", "partial", "missing", "unobserved")}}
+    return rows, overall

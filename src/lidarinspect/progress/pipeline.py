@@ -1,0 +1,138 @@
+"""One call from a scan and a design to a progress result: :func:`run_progress`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import MissingField, ParameterError
+from ..core.pointcloud import PointCloud
+from .compare import CompareOptions, ProgressResult, compare
+from .reference import Reference, load_reference
+from .register import Registration, register
+from .visibility import load_trajectory
+
+__all__ = ["ProgressRun", "run_progress", "SCAN_LABELS", "REFERENCE_LABELS"]
+
+#: Where the scan's class labels come from.
+SCAN_LABELS = ("model", "file", "none")
+#: Where the reference's class labels come from: the design's own (default) or the model (seed 001).
+REFERENCE_LABELS = ("design", "model")
+
+
+@dataclass
+class ProgressRun:
+    """Everything :func:`run_progress` produced; ``scan`` is in design coordinates."""
+
+    result: ProgressResult
+    reference: Reference
+    scan: PointCloud
+    scan_labels: np.ndarray | None
+    registration: Registration | None
+    inputs: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON result: inputs, registration, completion, classes, elements, deviation, extras, and the
+        seed-001 message (reference file, prediction file, class names, counts, colours)."""
+        classes = self.result.classes
+        message = {"reference_file": self.inputs["design"], "prediction_file": self.inputs["scan"],
+                   "class_names": [c["class_name"] for c in classes], "colors": [c["color"] for c in classes],
+                   "reference_counts": [c["reference_points"] for c in classes],
+                   "prediction_counts": [c["scan_points"] for c in classes],
+                   "present": [c["present"] for c in classes],
+                   "missing_classes": [c["class_name"] for c in classes if c["reference_points"] and not c["present"]]}
+        return {"format": "lidarinspect-progress", "version": 1, "inputs": self.inputs,
+                "registration": self.registration.to_dict() if self.registration else None,
+                **self.result.to_dict(), "message": message, "timings": {k: round(v, 3) for k, v in self.timings.items()}}
+
+
+def _labels(cloud: PointCloud, how: str, model: str, backend: str) -> np.ndarray | None:
+    if how == "none":
+        return None
+    if how == "file":
+        if cloud.label is None:
+            raise MissingField("--scan-labels file needs a 'label' or 'classification' field; use "
+                               "--scan-labels model to segment the scan", cloud.source)
+        return np.asarray(cloud.label, np.uint8)
+    from ..segment import Segmenter
+
+    seg = Segmenter(model=model, scene="building", backend=backend)
+    return seg.predict(cloud, scene="building").labels.astype(np.uint8)
+
+
+def run_progress(
+    scan: Any, design: Any, *, register_scan: bool = True, init: np.ndarray | None = None, scan_labels: str = "model",
+    reference_labels: str = "design", model: str = "auto", backend: str = "torch", trajectory: Any = "auto",
+    spacing: float = 0.02, units: str | None = None, options: CompareOptions | None = None,
+    voxel: float = 0.1, seed: int = 0,
+) -> ProgressRun:
+    """Load, register, label and compare (see :mod:`lidarinspect.progress`).
+
+    ``scan``: a path or PointCloud; ``design``: a path (mesh, URDF / SDF, IFC, labelled cloud)
+    or a :class:`Reference`. ``trajectory``: sensor positions in scan coordinates (path or
+    (m, 3) array), ``'auto'`` (a ``<scan>.poses.npz`` beside the scan, as the simulator
+    writes) or None (no visibility analysis).
+    """
+    from .. import io
+
+    if scan_labels not in SCAN_LABELS:
+        raise ParameterError(f"scan_labels must be one of {', '.join(SCAN_LABELS)}, got {scan_labels!r}")
+    if reference_labels not in REFERENCE_LABELS:
+        raise ParameterError(f"reference_labels must be one of {', '.join(REFERENCE_LABELS)}, got {reference_labels!r}")
+    t: dict[str, float] = {}
+    t0 = time.perf_counter()
+    scan_path = Path(scan) if not isinstance(scan, PointCloud) else None
+    cloud = io.read(scan_path) if scan_path is not None else scan
+    if not len(cloud):
+        raise ParameterError(f"{scan_path or 'the scan'}: holds no points")
+    ref = design if isinstance(design, Reference) else load_reference(design, spacing=spacing, units=units, seed=seed)
+    t["load_s"] = time.perf_counter() - t0
+    sensors = _trajectory(trajectory, scan_path)
+    t1 = time.perf_counter()
+    reg = None
+    xyz = cloud.points
+    if register_scan:
+        reg = register(xyz, ref.cloud.points, voxel=voxel, init=init, seed=seed)
+        xyz = reg.apply(xyz)
+        if sensors is not None:
+            sensors = reg.apply(sensors)
+    t["register_s"] = time.perf_counter() - t1
+    aligned = PointCloud.from_absolute(xyz, offset=ref.cloud.offset, fields=dict(cloud.fields), schema=cloud.schema,
+                                       source=cloud.source, metadata=dict(cloud.metadata))
+    t2 = time.perf_counter()
+    labels = _labels(aligned, scan_labels, model, backend)
+    if reference_labels == "model":
+        ref = Reference(ref.cloud.with_fields(label=_labels(ref.cloud, "model", model, backend)), ref.elements,
+                        ref.source, ref.spacing, ref.unmapped)
+    t["segment_s"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    result = compare(xyz, labels, ref, sensors=sensors, options=options)
+    t["compare_s"] = time.perf_counter() - t3
+    t["total_s"] = time.perf_counter() - t0
+    inputs = {"scan": str(scan_path) if scan_path else (cloud.source or "scan"), "design": ref.source,
+              "scan_points": len(cloud), "reference_points": len(ref.cloud), "spacing": ref.spacing,
+              "scan_labels": scan_labels, "reference_labels": reference_labels,
+              "model": model if scan_labels == "model" or reference_labels == "model" else None,
+              "registered": bool(register_scan), "trajectory": sensors is not None, "unmapped": ref.unmapped}
+    return ProgressRun(result, ref, aligned, labels, reg, inputs, t)
+
+
+def _trajectory(trajectory: Any, scan_path: Path | None) -> np.ndarray | None:
+    if trajectory is None:
+        return None
+    if isinstance(trajectory, str) and trajectory == "auto":
+        if scan_path is None:
+            return None
+        side = scan_path.with_name(scan_path.name.split(".")[0] + ".poses.npz")
+        return load_trajectory(side) if side.is_file() else None
+    if isinstance(trajectory, (str, Path)):
+        return load_trajectory(trajectory)
+    arr = np.asarray(trajectory, np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ParameterError(f"trajectory must be an (m, 3) array of sensor positions, got shape {arr.shape}")
+    return arr

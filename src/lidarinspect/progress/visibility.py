@@ -1,0 +1,136 @@
+"""Which design surfaces the robot could have seen: field of view, range and line of sight.
+
+A design point that has no scan point near it is only evidence of absence if the scanner
+looked there. :func:`observable` decides that per point from the sensor positions of the
+survey (:func:`load_trajectory`): some position within ``max_range`` sees the point inside
+the vertical field of view (VLP-16: ±15°), and the straight line between them crosses no
+occupied voxel of the *scan* (what was built and seen blocks the view; what is missing does
+not). The occupancy grid is dilated by one voxel so the gaps between far laser rings do not
+let rays leak through walls; the first ``skip`` metres next to the point are not tested (its
+own surface).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import ParameterError, ReadError
+
+__all__ = ["load_trajectory", "observable"]
+
+
+def load_trajectory(path: Any, origin: Any = None) -> np.ndarray:
+    """Sensor positions (m, 3), absolute, from a trajectory file.
+
+    * ``.npz`` as the simulator writes (``<scan>.poses.npz``): base poses ``true`` or
+      ``odometry`` (m, 3) = x, y, yaw, ``sensor_to_base`` (4, 4) and ``origin`` (3,); or a
+      ``positions`` (m, 3) array;
+    * ``.npy`` / ``.csv`` / ``.txt``: an (m, 3) array of sensor x, y, z (extra columns ignored).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ReadError("no such trajectory file; check the path", p)
+    try:
+        if p.suffix.lower() == ".npz":
+            with np.load(p, allow_pickle=False) as z:
+                if "positions" in z.files:
+                    pos = np.asarray(z["positions"], np.float64)[:, :3]
+                else:
+                    key = "true" if "true" in z.files else "odometry"
+                    if key not in z.files:
+                        raise ReadError("holds neither 'positions' nor base poses 'true' / 'odometry'", p)
+                    pose = np.asarray(z[key], np.float64)
+                    s2b = np.asarray(z["sensor_to_base"], np.float64) if "sensor_to_base" in z.files else np.eye(4)
+                    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+                    lx, ly, lz = s2b[:3, 3]
+                    pos = np.stack([pose[:, 0] + c * lx - s * ly, pose[:, 1] + s * lx + c * ly,
+                                    np.full(len(pose), lz)], axis=1)
+                    if "origin" in z.files:
+                        pos = pos + np.asarray(z["origin"], np.float64).reshape(3)
+        elif p.suffix.lower() == ".npy":
+            pos = np.asarray(np.load(p, allow_pickle=False), np.float64)
+        else:
+            pos = np.loadtxt(p, delimiter="," if p.suffix.lower() == ".csv" else None, ndmin=2)
+    except (OSError, ValueError, KeyError, IndexError) as exc:
+        raise ReadError(f"cannot read the trajectory: {exc}", p) from None
+    if origin is not None:
+        pos = pos + np.asarray(origin, np.float64).reshape(3)
+    if pos.ndim != 2 or pos.shape[1] < 3 or not len(pos) or not np.all(np.isfinite(pos[:, :3])):
+        raise ReadError(f"a trajectory needs rows of finite x, y, z; got shape {pos.shape}", p)
+    return np.ascontiguousarray(pos[:, :3])
+
+
+def _grid(occupied: np.ndarray, lo: np.ndarray, hi: np.ndarray, voxel: float, dilate: bool) -> np.ndarray:
+    from scipy.ndimage import binary_dilation
+
+    shape = np.ceil((hi - lo) / voxel).astype(np.int64) + 1
+    if np.prod(shape) > 4e8:
+        raise ParameterError(f"the occupancy grid would have {int(np.prod(shape)):,} voxels; raise the voxel size")
+    grid = np.zeros(shape, bool)
+    k = np.floor((occupied - lo) / voxel).astype(np.int64)
+    k = k[np.all((k >= 0) & (k < shape), axis=1)]
+    grid[k[:, 0], k[:, 1], k[:, 2]] = True
+    return binary_dilation(grid, np.ones((3, 3, 3), bool)) if dilate else grid
+
+
+def observable(
+    points: np.ndarray, sensors: np.ndarray, occupied: np.ndarray, *, fov_deg: tuple[float, float] = (-15.0, 15.0),
+    max_range: float = 100.0, voxel: float = 0.1, skip: float = 0.3, per_point: int = 16, chunk: int = 2048,
+    dilate: bool = True,
+) -> np.ndarray:
+    """Whether each point is seen from some sensor position (see the module doc).
+
+    ``per_point``: the nearest sensor positions with the point in their field of view that
+    are tested for line of sight.
+
+    Shapes:
+        points: (n, 3) float; sensors: (m, 3) float; occupied: (k, 3) float (scan points)
+        return: (n,) bool
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    sen = np.asarray(sensors, np.float64).reshape(-1, 3)
+    occ = np.asarray(occupied, np.float64).reshape(-1, 3)
+    if not len(pts):
+        return np.zeros(0, bool)
+    if not len(sen):
+        raise ParameterError("observable() needs at least one sensor position")
+    lo = np.minimum.reduce([pts.min(0), sen.min(0), occ.min(0) if len(occ) else pts.min(0)]) - 2 * voxel
+    hi = np.maximum.reduce([pts.max(0), sen.max(0), occ.max(0) if len(occ) else pts.max(0)]) + 2 * voxel
+    grid = _grid(occ, lo, hi, voxel, dilate)
+    lo_t, hi_t = np.tan(np.radians(fov_deg[0])), np.tan(np.radians(fov_deg[1]))
+    step = voxel / 2
+    out = np.zeros(len(pts), bool)
+    for a in range(0, len(pts), chunk):
+        p = pts[a : a + chunk]
+        d = p[:, None, :] - sen[None, :, :]  # sensor → point
+        horiz = np.hypot(d[..., 0], d[..., 1])
+        dist = np.linalg.norm(d, axis=2)
+        slope = d[..., 2] / np.maximum(horiz, 1e-9)
+        ok = (slope >= lo_t) & (slope <= hi_t) & (dist <= max_range) & (dist > skip)
+        cost = np.where(ok, dist, np.inf)
+        k = min(per_point, len(sen))
+        pick = np.argpartition(cost, k - 1, axis=1)[:, :k] if k < len(sen) else np.broadcast_to(np.arange(len(sen)), cost.shape)
+        rows = np.repeat(np.arange(len(p)), k)
+        cols = pick.reshape(-1)
+        valid = np.isfinite(cost[rows, cols])
+        rows, cols = rows[valid], cols[valid]
+        if not len(rows):
+            continue
+        length = dist[rows, cols]
+        u = -d[rows, cols] / length[:, None]  # point → sensor
+        n_steps = int(np.ceil((length.max() - skip) / step))
+        free = np.ones(len(rows), bool)
+        for s0 in range(0, n_steps, 64):  # march in slabs of 64 steps to bound memory
+            t = skip + step * np.arange(s0, min(s0 + 64, n_steps))
+            inside = t[None, :] < length[:, None] - step
+            q = p[rows][:, None, :] + u[:, None, :] * t[None, :, None]
+            idx = np.clip(np.floor((q - lo) / voxel).astype(np.int64), 0, np.array(grid.shape) - 1)
+            hit = grid[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
+            free &= ~hit.any(axis=1)
+        seen = np.zeros(len(p), bool)
+        np.logical_or.at(seen, rows, free)
+        out[a : a + chunk] = seen
+    return out
