@@ -27,6 +27,7 @@ def _register_subcommands() -> None:
     from .evaluate_cmd import evaluate
     from .export_cmd import export
     from .models_cmd import models
+    from .progress_cmd import progress, reference
     from .segment_cmd import segment
     from .simulate import app as simulate_app
     from .train_cmd import train
@@ -37,6 +38,8 @@ def _register_subcommands() -> None:
     app.command(name="evaluate")(evaluate)
     app.command(name="segment")(segment)
     app.command(name="export")(export)
+    app.command(name="progress")(progress)
+    app.command(name="reference")(reference)
 
 
 _Topic = Annotated[str | None, typer.Option("--topic", help="Bag topic (PointCloud2 or LaserScan).")]

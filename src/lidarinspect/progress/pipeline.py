@@ -18,8 +18,9 @@ from .visibility import load_trajectory
 
 __all__ = ["ProgressRun", "run_progress", "SCAN_LABELS", "REFERENCE_LABELS"]
 
-#: Where the scan's class labels come from.
-SCAN_LABELS = ("model", "file", "none")
+#: Where the scan's class labels come from ('auto': the scan's own labels when it has them — e.g. the
+#: output of ``lidarinspect segment`` — else the shipped indoor model).
+SCAN_LABELS = ("auto", "model", "file", "none")
 #: Where the reference's class labels come from: the design's own (default) or the model (seed 001).
 REFERENCE_LABELS = ("design", "model")
 
@@ -66,7 +67,7 @@ def _labels(cloud: PointCloud, how: str, model: str, backend: str) -> np.ndarray
 
 
 def run_progress(
-    scan: Any, design: Any, *, register_scan: bool = True, init: np.ndarray | None = None, scan_labels: str = "model",
+    scan: Any, design: Any, *, register_scan: bool = True, init: np.ndarray | None = None, scan_labels: str = "auto",
     reference_labels: str = "design", model: str = "auto", backend: str = "torch", trajectory: Any = "auto",
     spacing: float = 0.02, units: str | None = None, options: CompareOptions | None = None,
     voxel: float = 0.1, seed: int = 0,
@@ -105,6 +106,8 @@ def run_progress(
     aligned = PointCloud.from_absolute(xyz, offset=ref.cloud.offset, fields=dict(cloud.fields), schema=cloud.schema,
                                        source=cloud.source, metadata=dict(cloud.metadata))
     t2 = time.perf_counter()
+    if scan_labels == "auto":
+        scan_labels = "file" if cloud.label is not None else "model"
     labels = _labels(aligned, scan_labels, model, backend)
     if reference_labels == "model":
         ref = Reference(ref.cloud.with_fields(label=_labels(ref.cloud, "model", model, backend)), ref.elements,

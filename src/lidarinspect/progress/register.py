@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import MissingDependency, ParameterError, RegistrationError
+from ._coarse import manhattan_candidates
 
 __all__ = ["Registration", "register", "rigid_transform", "transform_error"]
 
@@ -85,7 +86,8 @@ def _cloud(o3d: Any, xyz: np.ndarray, voxel: float, normal_radius: float | None)
 
 def register(
     scan_xyz: np.ndarray, design_xyz: np.ndarray, *, voxel: float = 0.1, fine_voxel: float = 0.03,
-    min_fitness: float = 0.3, tries: int = 3, seed: int = 0, init: np.ndarray | None = None,
+    min_fitness: float = 0.5, tries: int = 2, seed: int = 0, init: np.ndarray | None = None,
+    manhattan: bool = True, ambiguity: float = 0.005,
 ) -> Registration:
     """Align ``scan_xyz`` to ``design_xyz`` (both absolute metres).
 
@@ -93,6 +95,10 @@ def register(
     ``fine_voxel``: the last ICP level's voxel (its correspondence distance is 2.5 of them).
     Every RANSAC start is refined at max(fine_voxel, voxel / 2) and scored there; the best goes on to ``fine_voxel``.
     ``init`` (4, 4): a rough pose instead of the global search (skips FPFH / RANSAC).
+    ``manhattan``: also try the gravity-aligned wall-direction poses of :mod:`._coarse`
+    (z up, as a ground robot's map is). ``ambiguity``: when a pose more than 1° / 0.2 m away
+    from the best fits within this much fitness of it, the scan matches the design in several
+    ways (a symmetric shell) and RegistrationError asks for a rough initial pose.
 
     Shapes:
         scan_xyz: (n, 3) float; design_xyz: (m, 3) float
@@ -129,6 +135,10 @@ def register(
                 src_c, dst_c, f_src, f_dst, True, 1.5 * voxel, reg.TransformationEstimationPointToPoint(False), 3,
                 checkers, reg.RANSACConvergenceCriteria(100000, 0.999))
             starts.append((np.asarray(res.transformation), float(res.fitness)))
+        if manhattan:
+            for t_m in manhattan_candidates(np.asarray(src_c.points), np.asarray(src_c.normals),
+                                            np.asarray(dst_c.points), np.asarray(dst_c.normals), voxel):
+                starts.append((t_m, float("nan")))
 
     def icp(t: np.ndarray, v: float, dist: float) -> tuple[np.ndarray, float, float]:
         s, d = pyramid[v]
@@ -137,13 +147,22 @@ def register(
         return np.asarray(res.transformation), float(res.fitness), float(res.inlier_rmse)
 
     best: tuple[float, float, np.ndarray, float] | None = None
-    candidates = []
+    candidates: list[dict[str, float]] = []
+    refined: list[tuple[np.ndarray, float]] = []
     for t_start, coarse in starts:  # refine every start at the coarse levels, keep the best
         t, _, _ = icp(t_start, mid, 1.5 * voxel)
         t, fit, rmse = icp(t, mid, 3 * mid)
         candidates.append({"coarse_fitness": coarse, "fitness": fit, "inlier_rmse": rmse})
+        refined.append((t, coarse))
         if best is None or fit > best[0] + 1e-9 or (abs(fit - best[0]) <= 1e-9 and rmse < best[1]):
             best = (fit, rmse, t, coarse)
+    rivals = [c for c, (t_c, _) in zip(candidates, refined, strict=True)
+              if c["fitness"] >= best[0] - ambiguity and np.max(np.array(transform_error(t_c, best[2])) / [1.0, 0.2]) > 1]
+    if rivals and init is None:
+        raise RegistrationError(
+            f"registration is ambiguous: {len(rivals) + 1} different poses fit the design equally well (fitness "
+            f"{best[0]:.3f} vs {max(c['fitness'] for c in rivals):.3f}); the built part looks symmetric. Give a rough "
+            "initial pose (--init x,y,z,yaw_deg) or use --no-register if the scan is in design coordinates")
     t, fit, rmse = icp(best[2], fine_voxel, 2.5 * fine_voxel)
     best = (fit, rmse, t, best[3])
     fit, rmse, t, coarse = best

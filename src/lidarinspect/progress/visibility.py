@@ -101,7 +101,6 @@ def observable(
     hi = np.maximum.reduce([pts.max(0), sen.max(0), occ.max(0) if len(occ) else pts.max(0)]) + 2 * voxel
     grid = _grid(occ, lo, hi, voxel, dilate)
     lo_t, hi_t = np.tan(np.radians(fov_deg[0])), np.tan(np.radians(fov_deg[1]))
-    step = voxel / 2
     out = np.zeros(len(pts), bool)
     for a in range(0, len(pts), chunk):
         p = pts[a : a + chunk]
@@ -112,25 +111,38 @@ def observable(
         ok = (slope >= lo_t) & (slope <= hi_t) & (dist <= max_range) & (dist > skip)
         cost = np.where(ok, dist, np.inf)
         k = min(per_point, len(sen))
-        pick = np.argpartition(cost, k - 1, axis=1)[:, :k] if k < len(sen) else np.broadcast_to(np.arange(len(sen)), cost.shape)
-        rows = np.repeat(np.arange(len(p)), k)
-        cols = pick.reshape(-1)
-        valid = np.isfinite(cost[rows, cols])
-        rows, cols = rows[valid], cols[valid]
-        if not len(rows):
-            continue
-        length = dist[rows, cols]
-        u = -d[rows, cols] / length[:, None]  # point → sensor
-        n_steps = int(np.ceil((length.max() - skip) / step))
-        free = np.ones(len(rows), bool)
-        for s0 in range(0, n_steps, 64):  # march in slabs of 64 steps to bound memory
-            t = skip + step * np.arange(s0, min(s0 + 64, n_steps))
-            inside = t[None, :] < length[:, None] - step
-            q = p[rows][:, None, :] + u[:, None, :] * t[None, :, None]
-            idx = np.clip(np.floor((q - lo) / voxel).astype(np.int64), 0, np.array(grid.shape) - 1)
-            hit = grid[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
-            free &= ~hit.any(axis=1)
+        pick = np.argsort(cost, axis=1)[:, :k]  # nearest sensors that have the point in view first
         seen = np.zeros(len(p), bool)
-        np.logical_or.at(seen, rows, free)
+        for r0 in range(0, k, 4):  # rounds of 4 sensors; points already seen drop out
+            todo = np.flatnonzero(~seen)
+            rows = np.repeat(todo, min(4, k - r0))
+            cols = pick[todo, r0 : r0 + 4].reshape(-1)
+            valid = np.isfinite(cost[rows, cols])
+            rows, cols = rows[valid], cols[valid]
+            if not len(rows):
+                break
+            free = _free(p[rows], -d[rows, cols], dist[rows, cols], grid, lo, voxel, skip)
+            np.logical_or.at(seen, rows, free)
         out[a : a + chunk] = seen
     return out
+
+
+def _free(p: np.ndarray, v: np.ndarray, length: np.ndarray, grid: np.ndarray, lo: np.ndarray, voxel: float,
+          skip: float) -> np.ndarray:
+    """Whether each segment p → p + v (length ``length``) crosses no occupied voxel after ``skip`` metres."""
+    u = v / length[:, None]
+    step = voxel
+    n_steps = int(np.ceil((length.max() - skip) / step))
+    free = np.ones(len(p), bool)
+    top = np.array(grid.shape) - 1
+    for s0 in range(0, n_steps, 32):  # march in slabs of 32 steps to bound memory
+        live = np.flatnonzero(free & (length - step > skip + step * s0))
+        if not len(live):
+            break
+        t = skip + step * np.arange(s0, min(s0 + 32, n_steps))
+        inside = t[None, :] < length[live, None] - step
+        q = p[live][:, None, :] + u[live][:, None, :] * t[None, :, None]
+        idx = np.clip(((q - lo) / voxel).astype(np.int64), 0, top)
+        hit = grid[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
+        free[live[hit.any(axis=1)]] = False
+    return free
