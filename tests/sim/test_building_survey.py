@@ -143,7 +143,7 @@ def test_scan_sees_only_built_elements(stage, survey):
 def test_written_files_keep_labels_ids_and_truth(survey, tmp_path):
     paths = write_building_survey(survey, tmp_path, "stage100")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        ["stage100.las", "design.las", "design.elements.json", "stage100.truth.json", "stage100.poses.npz"]
+        ["stage100.las", "design.las", "design.elements.json", "design.glb", "stage100.truth.json", "stage100.poses.npz"]
     )
     scan = io.read(paths["scan"])
     assert scan.schema.name == "s3dis"

@@ -34,7 +34,8 @@ def progress(
     deviation, extra objects; writes a JSON result and a Markdown / HTML report."""
     from rich.console import Console
 
-    from ..progress import CompareOptions, run_progress, save_reference as _save_ref
+    from ..progress import CompareOptions, run_progress
+    from ..progress import save_reference as _save_ref
     from ..progress.report import write_report
 
     opts = CompareOptions(tolerance=tolerance, match=match, deviation=deviation, extra_distance=max(0.2, 2 * tolerance))

@@ -10,7 +10,14 @@ deviation, extra objects; :mod:`.visibility` decides what the robot could see) â
 from ._design import DesignModel, class_from_name
 from .compare import CompareOptions, ProgressResult, compare
 from .pipeline import ProgressRun, run_progress
-from .reference import Reference, load_reference, reference_from_cloud, sample_mesh, save_reference
+from .reference import (
+    Reference,
+    load_reference,
+    reference_from_cloud,
+    reference_from_design,
+    sample_mesh,
+    save_reference,
+)
 from .register import Registration, register, rigid_transform, transform_error
 from .visibility import load_trajectory, observable
 
@@ -20,6 +27,7 @@ __all__ = [
     "Reference",
     "load_reference",
     "reference_from_cloud",
+    "reference_from_design",
     "sample_mesh",
     "save_reference",
     "Registration",

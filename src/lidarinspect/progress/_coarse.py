@@ -4,7 +4,8 @@ A ground robot's map has z up, and buildings are mostly "Manhattan": their walls
 perpendicular directions. The yaw between scan and design is then the difference of the
 dominant wall azimuths (mod 90°), which leaves four candidates; for each, the x-y shift is the
 peak of the FFT cross-correlation of the two top-view occupancy images of the vertical
-surfaces, and the z shift the peak of the correlation of the heights of the horizontal ones.
+surfaces, and the z shift the one that puts the scan's floor (its lowest dense horizontal layer)
+on the design's.
 The candidates go to ICP beside the FPFH + RANSAC ones (:mod:`.register`).
 """
 
@@ -47,16 +48,15 @@ def _shift_2d(a: np.ndarray, b: np.ndarray, res: float, lo: np.ndarray) -> tuple
     return np.array([di * res, dj * res]), float(corr[i, j])
 
 
-def _shift_z(a: np.ndarray, b: np.ndarray, res: float) -> float:
-    if not len(a) or not len(b):
-        return 0.0
-    lo = min(a.min(), b.min()) - 1.0
-    n = int(np.ceil((max(a.max(), b.max()) + 1.0 - lo) / res)) * 2
-    ha = np.bincount(np.floor((a - lo) / res).astype(np.int64), minlength=n)[:n].astype(float)
-    hb = np.bincount(np.floor((b - lo) / res).astype(np.int64), minlength=n)[:n].astype(float)
-    corr = np.fft.irfft(np.fft.rfft(hb) * np.conj(np.fft.rfft(ha)), n=n)
-    k = int(np.argmax(corr))
-    return (k if k < n // 2 else k - n) * res
+def _floor(z: np.ndarray, res: float) -> float | None:
+    """Height of the lowest dense horizontal layer (≥ 25% of the densest): the floor a ground robot drove on."""
+    if len(z) < 20:
+        return None
+    lo = float(z.min())
+    h = np.bincount(np.floor((z - lo) / res).astype(np.int64))
+    k = int(np.flatnonzero(h >= 0.25 * h.max())[0])
+    sel = z[(z >= lo + k * res) & (z < lo + (k + 1) * res)]
+    return float(np.median(sel))
 
 
 def manhattan_candidates(src: np.ndarray, src_n: np.ndarray, dst: np.ndarray, dst_n: np.ndarray,
@@ -73,14 +73,15 @@ def manhattan_candidates(src: np.ndarray, src_n: np.ndarray, dst: np.ndarray, ds
     src_v = np.abs(src_n[:, 2]) < 0.3
     dst_v = np.abs(dst_n[:, 2]) < 0.3
     src_h = np.abs(src_n[:, 2]) > 0.9
-    dst_h = np.abs(dst_n[:, 2]) > 0.9
+    dst_h = dst_n[:, 2] > 0.9  # up-facing (the reference's normals are signed face normals)
     for k in range(4):
         yaw = a_dst - a_src + k * np.pi / 2
         c, s = np.cos(yaw), np.sin(yaw)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         moved = src @ rot.T
         dxy, _ = _shift_2d(moved[src_v, :2], dst[dst_v, :2], res, dst[:, :2].min(0))
-        dz = _shift_z(moved[src_h, 2], dst[dst_h, 2], res / 2)
+        f_src, f_dst = _floor(moved[src_h, 2], res / 2), _floor(dst[dst_h, 2], res / 2)
+        dz = 0.0 if f_src is None or f_dst is None else f_dst - f_src
         t = np.eye(4)
         t[:3, :3] = rot
         t[:3, 3] = [dxy[0], dxy[1], dz]

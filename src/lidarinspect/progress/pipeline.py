@@ -98,7 +98,9 @@ def run_progress(
     reg = None
     xyz = cloud.points
     if register_scan:
-        reg = register(xyz, ref.cloud.points, voxel=voxel, init=init, seed=seed)
+        normals = ref.cloud.fields.get("normal")
+        reg = register(xyz, ref.cloud.points, voxel=voxel, init=init, seed=seed, sensors=sensors,
+                       design_normals=None if normals is None else np.asarray(normals, np.float64))
         xyz = reg.apply(xyz)
         if sensors is not None:
             sensors = reg.apply(sensors)

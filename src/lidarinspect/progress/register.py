@@ -76,8 +76,21 @@ def _o3d() -> Any:
     return o3d
 
 
-def _cloud(o3d: Any, xyz: np.ndarray, voxel: float, normal_radius: float | None) -> Any:
+def _facing(p: np.ndarray, n: np.ndarray, sensors: np.ndarray) -> np.ndarray:
+    """Indices of the points whose normal points towards their nearest sensor."""
+    from scipy.spatial import cKDTree
+
+    _, j = cKDTree(sensors).query(p)
+    return np.flatnonzero(np.einsum("ij,ij->i", sensors[j] - p, n) > 0)
+
+
+def _cloud(o3d: Any, xyz: np.ndarray, voxel: float, normal_radius: float | None, normals: np.ndarray | None = None) -> Any:
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    if normals is not None:  # signed face normals, averaged per voxel
+        pc.normals = o3d.utility.Vector3dVector(normals)
+        pc = pc.voxel_down_sample(voxel)
+        pc.normalize_normals()
+        return pc
     pc = pc.voxel_down_sample(voxel)
     if normal_radius is not None:  # point-to-plane ICP needs the target's normals only
         pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=normal_radius, max_nn=30))
@@ -87,7 +100,8 @@ def _cloud(o3d: Any, xyz: np.ndarray, voxel: float, normal_radius: float | None)
 def register(
     scan_xyz: np.ndarray, design_xyz: np.ndarray, *, voxel: float = 0.1, fine_voxel: float = 0.03,
     min_fitness: float = 0.5, tries: int = 2, seed: int = 0, init: np.ndarray | None = None,
-    manhattan: bool = True, ambiguity: float = 0.005,
+    manhattan: bool = True, ambiguity: float = 0.005, design_normals: np.ndarray | None = None,
+    sensors: np.ndarray | None = None,
 ) -> Registration:
     """Align ``scan_xyz`` to ``design_xyz`` (both absolute metres).
 
@@ -99,6 +113,10 @@ def register(
     (z up, as a ground robot's map is). ``ambiguity``: when a pose more than 1° / 0.2 m away
     from the best fits within this much fitness of it, the scan matches the design in several
     ways (a symmetric shell) and RegistrationError asks for a rough initial pose.
+    ``design_normals`` (the reference's outward face normals) with ``sensors`` (the survey's
+    sensor positions, scan coordinates): ICP then only matches design points whose face looks
+    towards the nearest sensor under the candidate pose — the inside face of a wall, not its
+    outside face one wall thickness away, which would fit the scan just as well.
 
     Shapes:
         scan_xyz: (n, 3) float; design_xyz: (m, 3) float
@@ -114,10 +132,14 @@ def register(
     reg = o3d.pipelines.registration
     centre = design_xyz.mean(0)  # work near the origin: no float cancellation in big survey coordinates
     src_c = _cloud(o3d, scan_xyz - centre, voxel, 2 * voxel)
-    dst_c = _cloud(o3d, design_xyz - centre, voxel, 2 * voxel)
+    nrm = None if design_normals is None else _check(design_normals, "design_normals")
+    if nrm is not None and len(nrm) != len(design_xyz):
+        raise ParameterError(f"design_normals has {len(nrm)} rows for {len(design_xyz)} design points")
+    dst_c = _cloud(o3d, design_xyz - centre, voxel, 2 * voxel, nrm)
     mid = max(fine_voxel, voxel / 2)
-    pyramid = {v: (_cloud(o3d, scan_xyz - centre, v, None), _cloud(o3d, design_xyz - centre, v, 3 * v))
+    pyramid = {v: (_cloud(o3d, scan_xyz - centre, v, None), _cloud(o3d, design_xyz - centre, v, 3 * v, nrm))
                for v in sorted({mid, fine_voxel}, reverse=True)}
+    sen = None if sensors is None or nrm is None else _check(sensors, "sensors", 1) - centre
     shift = np.eye(4)
     shift[:3, 3] = centre
     starts: list[tuple[np.ndarray, float]] = []
@@ -142,6 +164,8 @@ def register(
 
     def icp(t: np.ndarray, v: float, dist: float) -> tuple[np.ndarray, float, float]:
         s, d = pyramid[v]
+        if sen is not None:
+            d = d.select_by_index(_facing(np.asarray(d.points), np.asarray(d.normals), sen @ t[:3, :3].T + t[:3, 3]))
         res = reg.registration_icp(s, d, dist, t, reg.TransformationEstimationPointToPlane(),
                                    reg.ICPConvergenceCriteria(max_iteration=60))
         return np.asarray(res.transformation), float(res.fitness), float(res.inlier_rmse)
@@ -176,8 +200,8 @@ def register(
     return Registration(full, fit, rmse, coarse, candidates=candidates, seconds=time.perf_counter() - t0)
 
 
-def _check(xyz: Any, name: str) -> np.ndarray:
+def _check(xyz: Any, name: str, min_rows: int = 10) -> np.ndarray:
     a = np.asarray(xyz, np.float64)
-    if a.ndim != 2 or a.shape[1] != 3 or len(a) < 10 or not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name} must be an (n, 3) finite array with n >= 10, got shape {a.shape}")
+    if a.ndim != 2 or a.shape[1] != 3 or len(a) < min_rows or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be an (n, 3) finite array with n >= {min_rows}, got shape {a.shape}")
     return a

@@ -1,0 +1,57 @@
+"""`lidarinspect progress` on a simulated building folder, and `lidarinspect reference`."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from _buildings import FAST, ROOMS, SEED
+from lidarinspect.progress import load_reference
+from lidarinspect.sim.building_survey import simulate_building_survey, write_building_survey
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lidarinspect.cli.main", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
+    sv = simulate_building_survey(SEED, 0.7, ROOMS, **FAST)
+    paths = write_building_survey(sv, tmp_path, "scan")
+    out = tmp_path / "report"
+    r = run("progress", "--scan", str(paths["scan"]), "--design", str(paths["design_mesh"]), "-o", str(out),
+            "--scan-labels", "file", "--spacing", "0.03")
+    assert r.returncode == 0, r.stderr
+    assert "registration: fitness" in r.stdout and "completion" in r.stdout
+    result = json.loads((out / "progress.json").read_text())
+    assert result["registration"]["translation_m"] < 0.02 and result["registration"]["rotation_deg"] < 0.2
+    truth = {e["id"]: e for e in json.loads(paths["truth"].read_text())["elements"]}
+    missing = {e["id"] for e in result["elements"] if e["status"] == "missing"}
+    assert missing == {i for i, t in truth.items() if not t["built"]}
+    assert result["message"]["reference_file"].endswith("design.glb") and len(result["message"]["class_names"]) == 13
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 3 and "Missing and partial elements" in html
+    md = (out / "report.md").read_text()
+    assert "| wall |" in md and "completion.png" in md
+    for name in ("completion.png", "deviation.png", "status_map.png", "deviation.ply"):
+        assert (out / name).stat().st_size > 1000
+    assert not list(out.glob("*.part"))
+
+
+def test_reference_command_and_bad_designs(tmp_path):
+    sv = simulate_building_survey(SEED, 0.25, 1, **FAST)
+    paths = write_building_survey(sv, tmp_path, "scan")
+    r = run("reference", str(paths["design_mesh"]), "-o", str(tmp_path / "ref.npy"), "--spacing", "0.05")
+    assert r.returncode == 0, r.stderr
+    ref = load_reference(tmp_path / "ref.npy")
+    assert len(ref.elements) == len(sv.building.elements)
+    assert set(np.unique(ref.cloud.label)) <= set(range(13))
+    bad = tmp_path / "bad.ifc"
+    bad.write_text("ISO-10303-21;\nthis is not IFC\n")
+    r = run("progress", "--scan", str(paths["scan"]), "--design", str(bad), "-o", str(tmp_path / "rep"))
+    assert r.returncode == 3 and "bad.ifc" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "rep").exists()
+    r = run("progress", "--scan", str(paths["scan"]), "--design", str(paths["design_mesh"]), "-o", str(tmp_path / "rep"),
+            "--match", "colour")
+    assert r.returncode == 2 and "match" in r.stderr

@@ -1,0 +1,111 @@
+"""Scan vs design: element statuses against the simulator's truth, a removed wall, extras, deviation."""
+
+import numpy as np
+import pytest
+
+from _buildings import reference, scan_without, sensors, survey
+from lidarinspect.core.errors import ParameterError, PointCloudError
+from lidarinspect.core.mesh import LabelledMesh
+from lidarinspect.progress import CompareOptions, DesignModel, compare, reference_from_design
+from lidarinspect.sim._building_parts import boxes_mesh
+
+
+def _truth_completion(ref, truth):
+    z, eid = ref.cloud.points[:, 2], ref.cloud.fields["element_id"]
+    out = {}
+    for i, t in truth.items():
+        zz = z[eid == i]
+        f = t["fraction"]
+        out[i] = float(np.mean(zz <= zz.min() + f * (zz.max() - zz.min()) + 1e-6)) if 0 < f < 1 else float(f)
+    return out
+
+
+@pytest.mark.parametrize("stage", [0.4, 0.7, 0.95])
+def test_element_statuses_match_the_generators_truth(stage):
+    sv = survey(stage)
+    ref = reference()
+    res = compare(sv.scan.points, sv.scan.label, ref, sensors=sensors(sv))
+    truth = sv.truth
+    wrong = [(e["id"], e["name"], e["status"], truth[e["id"]]["state"]) for e in res.elements
+             if (e["status"] == "missing") != (not truth[e["id"]]["built"])]
+    assert not wrong
+    unobserved = [e for e in res.elements if e["status"] == "unobserved"]
+    # only what the VLP-16 (±15°, mounted at 0.8 m) cannot see from inside small rooms goes unobserved
+    assert all(e["class_name"] in ("ceiling", "beam") for e in unobserved)
+    for e in res.elements:  # a partial wall is partial, a complete element built
+        t = truth[e["id"]]
+        if t["state"] == "complete" and e["status"] != "unobserved":
+            assert e["status"] == "built", (e["name"], e["completion"])
+        if t["state"] == "partial" and t["fraction"] < 0.9:
+            assert e["status"] == "partial" and abs(e["completion"] - _truth_completion(ref, {e["id"]: t})[e["id"]]) < 0.1
+    tc = _truth_completion(ref, truth)
+    for c in res.classes:
+        els = [e for e in res.elements if e["class"] == c["class"]]
+        true_pct = 100 * sum(e["design_points"] * tc[e["id"]] for e in els) / sum(e["design_points"] for e in els)
+        if c["completion_pct"] is None:
+            assert c["class_name"] in ("ceiling", "beam") and c["unobserved_share"] == 1.0
+            continue
+        assert abs(c["completion_pct"] - true_pct) <= 3.0, (c["class_name"], c["completion_pct"], true_pct)
+    assert res.completion["missing"] == sum(not t["built"] for t in truth.values())
+
+
+def test_a_scan_with_a_removed_wall_reports_that_wall_missing():
+    sv = survey(1.0)
+    walls = [e.id for e in sv.building.elements if e.kind == "wall"]
+    gone = walls[len(walls) // 2]
+    cloud, sen = scan_without(gone)
+    res = compare(cloud.points, cloud.label, reference(), sensors=sen)
+    assert res.element(gone)["status"] == "missing"
+    others = [res.element(w)["status"] for w in walls if w != gone]
+    assert all(s == "built" for s in others), others
+    wall_row = next(c for c in res.classes if c["class_name"] == "wall")
+    assert wall_row["missing"] == 1 and wall_row["completion_pct"] < 100
+
+
+def _room():
+    floor = boxes_mesh(np.array([[[0, 0, -0.2], [6, 5, 0]]]), 1, 0, "floor")
+    wall = boxes_mesh(np.array([[[0, 5, 0], [6, 5.2, 3]]]), 2, 1, "wall")
+    chair = boxes_mesh(np.array([[[1, 1, 0], [1.5, 1.5, 0.9]]]), 8, 2, "chair")
+    rows = [{"id": 0, "class": 1, "name": "floor"}, {"id": 1, "class": 2, "name": "wall"}, {"id": 2, "class": 8, "name": "chair"}]
+    return reference_from_design(DesignModel(LabelledMesh.merge([floor, wall, chair]), rows, "room"), spacing=0.02)
+
+
+def test_a_moved_chair_is_out_of_place_and_a_crate_is_extra():
+    ref = _room()
+    pts, lab, eid = ref.cloud.points, ref.cloud.label, ref.cloud.fields["element_id"]
+    keep = (eid != 2) & (pts[:, 2] >= -1e-6)  # the floor's top, the wall; no chair at its place
+    chair = pts[eid == 2] + [2.5, 1.5, 0.0]
+    rng = np.random.default_rng(0)
+    crate = rng.uniform([4.0, 1.0, 0.3], [4.4, 1.4, 0.7], (400, 3))
+    scan = np.vstack([pts[keep], chair, crate])
+    labels = np.concatenate([lab[keep], np.full(len(chair), 8), np.full(len(crate), 12)])
+    res = compare(scan, labels, ref)
+    assert res.element(2)["status"] == "missing"
+    kinds = {x["class_name"]: x for x in res.extras}
+    assert kinds["chair"]["kind"] == "out_of_place" and kinds["chair"]["element"] == 2
+    assert np.allclose(kinds["chair"]["offset_m"][:2], [2.5, 1.5], atol=0.1)
+    assert kinds["clutter"]["kind"] == "extra" and kinds["clutter"]["points"] == 400
+
+
+def test_deviation_plane_and_c2c():
+    ref = _room()
+    floor = ref.cloud.points[ref.cloud.fields["element_id"] == 0]
+    top = floor[(floor[:, 2] > -1e-6) & (floor[:, 1] < 4.5) & (floor[:, 1] > 2) & (floor[:, 0] > 2) & (floor[:, 0] < 5.5)][::7]
+    scan = top + [0.0, 0.0, 0.03]
+    res = compare(scan, None, ref, options=CompareOptions(match="geometry"))
+    assert res.deviation_summary["mean"] == pytest.approx(0.03, abs=1e-4)  # plane: exactly the offset
+    c2c = compare(scan, None, ref, options=CompareOptions(deviation="c2c", match="geometry"))
+    assert c2c.deviation_summary["mean"] >= 0.03 - 1e-6 and c2c.deviation.min() >= 0.03 - 1e-6
+    assert res.element(0)["deviation"]["mean"] == pytest.approx(0.03, abs=1e-4)
+
+
+def test_bad_input_is_refused():
+    ref = _room()
+    with pytest.raises(PointCloudError):
+        compare(np.zeros((5, 2)), None, ref)
+    with pytest.raises(PointCloudError):
+        compare(np.zeros((5, 3)), np.zeros(4), ref)
+    with pytest.raises(ParameterError):
+        CompareOptions(match="colour")
+    with pytest.raises(ParameterError):
+        CompareOptions(tolerance=0.1, extra_distance=0.05)

@@ -1,0 +1,68 @@
+"""Visibility (field of view, range, line of sight) and the height-profile completion of one element."""
+
+import numpy as np
+import pytest
+
+from lidarinspect.core.errors import ParameterError, ReadError
+from lidarinspect.progress import load_trajectory, observable
+from lidarinspect.progress._elements import element_status
+
+
+def _wall(x: float) -> np.ndarray:
+    y, z = np.meshgrid(np.arange(-2, 2, 0.05), np.arange(0, 3, 0.05))
+    return np.column_stack([np.full(y.size, x), y.ravel(), z.ravel()])
+
+
+def test_a_wall_hides_what_is_behind_it_and_the_field_of_view_limits_the_height():
+    sensor = np.array([[0.0, 0.0, 0.8]])
+    near = _wall(3.0)  # scanned: it occupies the view
+    far = _wall(6.0)
+    assert not observable(far, sensor, near).any()  # behind the scanned wall
+    seen = observable(near, sensor, near)
+    slope = (near[:, 2] - 0.8) / np.hypot(near[:, 0], near[:, 1])
+    inside = np.abs(slope) <= np.tan(np.radians(15)) - 0.01
+    outside = np.abs(slope) >= np.tan(np.radians(15)) + 0.01
+    assert seen[inside].mean() > 0.95 and not seen[outside].any()
+    assert observable(far, sensor, np.empty((0, 3)))[np.abs((far[:, 2] - 0.8) / 6) < 0.2].all()  # nothing in between
+    assert not observable(far, sensor, np.empty((0, 3)), max_range=5.0).any()
+    with pytest.raises(ParameterError):
+        observable(far, np.empty((0, 3)), near)
+
+
+def test_trajectory_files(tmp_path):
+    poses = np.array([[1.0, 2.0, 0.0], [2.0, 2.0, np.pi / 2]])
+    s2b = np.eye(4)
+    s2b[:3, 3] = [0.1, 0.0, 0.8]
+    np.savez(tmp_path / "scan.poses.npz", true=poses, sensor_to_base=s2b, origin=np.array([10.0, 0, 0]))
+    pos = load_trajectory(tmp_path / "scan.poses.npz")
+    assert np.allclose(pos, [[11.1, 2.0, 0.8], [12.0, 2.1, 0.8]])
+    np.savetxt(tmp_path / "t.csv", pos, delimiter=",")
+    assert np.allclose(load_trajectory(tmp_path / "t.csv"), pos)
+    (tmp_path / "bad.csv").write_text("1,2\n")
+    with pytest.raises(ReadError):
+        load_trajectory(tmp_path / "bad.csv")
+    with pytest.raises(ReadError):
+        load_trajectory(tmp_path / "none.npz")
+
+
+def _profile(built: float, seen_top: float = 3.0, h: float = 3.0):
+    z = np.linspace(0, h, 3001)
+    return z, z <= built * h, z <= seen_top
+
+
+def test_height_profile_completion():
+    z, cov, seen = _profile(0.4)
+    row = element_status(z, cov, np.ones_like(cov), bin_height=0.05)
+    assert row["status"] == "partial" and row["completion"] == pytest.approx(0.4, abs=0.02)
+    z, cov, seen = _profile(1.0, seen_top=1.8)  # complete, its top out of the field of view
+    cov &= seen
+    row = element_status(z, cov, seen, bin_height=0.05)
+    assert row["status"] == "built" and row["completion"] == 1.0
+    row = element_status(z, np.zeros_like(cov), seen, bin_height=0.05)
+    assert row["status"] == "missing" and row["completion"] == 0.0
+    row = element_status(z, np.zeros_like(cov), np.zeros_like(cov), bin_height=0.05)
+    assert row["status"] == "unobserved" and row["completion"] is None
+    z, cov, _ = _profile(0.6)
+    gap = (z > 0.5) & (z < 1.0)  # occluded in the middle (a bookcase in front), seen above
+    row = element_status(z, cov & ~gap, ~gap, bin_height=0.05)
+    assert row["completion"] == pytest.approx(0.6, abs=0.02)
