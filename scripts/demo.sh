@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job: make a sample of raw SICK-style frames, turn them into a 3D survey with eq. 7,
 # inspect and filter it; simulate a labelled 1 km catenary survey and segment it with the shipped
-# model, printing the accuracy against the simulator's truth. Outputs go to demo_out/.
+# model, printing the accuracy against the simulator's truth; compare a simulated building under
+# construction with its design (progress report). Outputs go to demo_out/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LI=.venv/bin/lidarinspect
@@ -18,4 +19,11 @@ $LI info demo_out/cat/catenary-s7.las
 # simulator's truth, the labelled survey (LAZ) and its JSON summary
 $LI segment demo_out/cat/catenary-s7.las -o demo_out/catenary-s7.labelled.laz --no-progress
 $LI models --pretrained
+# construction progress (seed 001): a simulated 3-room building at stage 0.6 (walls up, no openings or
+# furniture yet) against its design (design.glb, every element); the shipped indoor model labels the
+# scan; registration, per-element status, completion %, deviation, extra objects and the report
+$LI simulate building --stage 0.6 --seed 21 -o demo_out/bld --overwrite
+$LI progress --scan demo_out/bld/building-s21/building-s21.las --design demo_out/bld/building-s21/design.glb \
+    -o demo_out/progress --scan-labels model
 echo "picture: demo_out/cat/catenary-s7.png; labelled survey: demo_out/catenary-s7.labelled.laz"
+echo "progress report: demo_out/progress/report.html (and report.md, progress.json, deviation.ply)"

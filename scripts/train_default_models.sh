@@ -5,7 +5,9 @@
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
 # About 80 minutes on 2 cores. Work files go to ${WORK:-runs/default_models}.
+# `scripts/train_default_models.sh building` (or `catenary`) retrains only that model.
 set -euo pipefail
+ONLY=${1:-all}
 cd "$(dirname "$0")/.."
 LI=.venv/bin/lidarinspect
 PY=.venv/bin/python
@@ -14,6 +16,7 @@ export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$WORK"
 
 # -- robotnet-catenary: 20 x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test --------------------
+if [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
 $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CAT" > "$WORK/sim_catenary.log"
 $LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
@@ -26,20 +29,29 @@ $LI train --data "$CAT" --model robotnet --points 512 --frames-per-window 150 --
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
     --name robotnet-catenary --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh"
+fi
 
-# -- robotnet-building: 12 buildings x 3 rooms train (8 finished, 4 at stage 0.6), 1 val, 2 test --
+# -- robotnet-building: 20 buildings x 3 rooms train, 2 val, 2 test ------------------------------
+# tilted 20° (sees the ceiling) and level VLP-16 mounts, finished and under construction (the
+# progress use case: walls rising, no openings or furniture yet); test = the earlier card's scenes
+if [ "$ONLY" = all ] || [ "$ONLY" = building ]; then
 BLD="$WORK/building"
-SIM_B=(simulate building --rooms 3 --tilt 20)
-$LI "${SIM_B[@]}" --seed 500 --scenes 8 --stage 1 --split train -o "$BLD" > "$WORK/sim_building.log"
-$LI "${SIM_B[@]}" --seed 520 --scenes 4 --stage 0.6 --split train -o "$BLD" >> "$WORK/sim_building.log"
-$LI "${SIM_B[@]}" --seed 600 --scenes 1 --stage 1 --split val -o "$BLD" >> "$WORK/sim_building.log"
-$LI "${SIM_B[@]}" --seed 700 --scenes 2 --stage 1 --split test -o "$BLD" >> "$WORK/sim_building.log"
+SIM_B=(simulate building --rooms 3)
+$LI "${SIM_B[@]}" --tilt 20 --seed 500 --scenes 8 --stage 1 --split train -o "$BLD" > "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 20 --seed 520 --scenes 4 --stage 0.6 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 540 --scenes 3 --stage 1 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 550 --scenes 3 --stage 0.45 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 560 --scenes 2 --stage 0.75 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 20 --seed 600 --scenes 1 --stage 1 --split val -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 610 --scenes 1 --stage 0.6 --split val -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 20 --seed 700 --scenes 2 --stage 1 --split test -o "$BLD" >> "$WORK/sim_building.log"
 t0=$(date +%s)
 $LI train --data "$BLD" --model robotnet --points 512 --block-size 1 --block-stride 1 \
     --features xyz --features intensity --features room_xyz --intensity-scale 0.01 \
-    --batch-size 16 --epochs 15 --lr 0.003 --class-weights sqrt-inverse-frequency \
+    --batch-size 16 --epochs 20 --lr 0.003 --class-weights sqrt-inverse-frequency \
     --out "$WORK/robotnet-building" --no-progress
 t1=$(date +%s)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-building/best.safetensors" "$BLD" \
     --name robotnet-building --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh"
+fi
 $LI models --pretrained

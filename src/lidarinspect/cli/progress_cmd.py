@@ -28,18 +28,27 @@ def progress(
     match: Annotated[str, typer.Option(help="Coverage needs scan points of the element's class (class) or not (geometry).")] = "class",
     deviation: Annotated[str, typer.Option(help="Deviation: plane (to the design surface) or c2c (nearest design point).")] = "plane",
     voxel: Annotated[float, typer.Option(help="Registration voxel (FPFH / RANSAC), m.")] = 0.1,
+    init: Annotated[str | None, typer.Option(help="Rough pose scan → design 'x,y,z,yaw_deg' instead of the global search.")] = None,
     save_reference: Annotated[Path | None, typer.Option(help="Also write the reference cloud here (.npy or any format).")] = None,
 ) -> None:
     """Compare an as-built scan with its design: registration, per-class and per-element status, completion %,
     deviation, extra objects; writes a JSON result and a Markdown / HTML report."""
     from rich.console import Console
 
-    from ..progress import CompareOptions, run_progress
+    from ..core.errors import ParameterError
+    from ..progress import CompareOptions, rigid_transform, run_progress
     from ..progress import save_reference as _save_ref
     from ..progress.report import write_report
 
+    rough = None
+    if init is not None:
+        try:
+            x, y, z, yaw = (float(v) for v in init.split(","))
+        except ValueError:
+            raise ParameterError(f"--init must be 'x,y,z,yaw_deg' (four numbers), got {init!r}") from None
+        rough = rigid_transform(yaw, (x, y, z))
     opts = CompareOptions(tolerance=tolerance, match=match, deviation=deviation, extra_distance=max(0.2, 2 * tolerance))
-    run = run_progress(scan, design, register_scan=not no_register, scan_labels=scan_labels,
+    run = run_progress(scan, design, register_scan=not no_register, init=rough, scan_labels=scan_labels,
                        reference_labels=reference_labels, model=model, backend=backend,
                        trajectory=None if trajectory == "none" else trajectory, spacing=spacing, units=units,
                        options=opts, voxel=voxel)

@@ -5,7 +5,9 @@ labels (from the scan file, a model, or none for a geometry-only comparison) and
 :class:`~.reference.Reference`, and returns a :class:`ProgressResult`:
 
 * **per class** — the seed-001 message fields: class name, colour, reference points, scan
-  points, present / missing; plus elements built / partial / missing and completion %;
+  points, present / missing (present: some element of the class is built or partial — a few
+  stray points a model gives a class do not make it present); plus elements built / partial /
+  missing and completion %;
 * **per element** — coverage (share of the element's design points with a scan point within
   ``tolerance`` that is attributed to the element — its nearest design point is the element's
   — and, with ``match='class'``, has the element's class), completion and status
@@ -42,7 +44,9 @@ class CompareOptions:
     """Tolerances and thresholds of :func:`compare` (metres, shares in [0, 1])."""
 
     tolerance: float = 0.05
-    match: str = "class"  # 'class': a covering scan point must have the element's class too; 'geometry': not
+    match: str = "class"  # 'class': a covering scan point must have the element's class too; 'geometry': not;
+    # 'hybrid': 'class', but where no other element's surface lies within ``distinct`` m, geometry suffices
+    distinct: float = 0.15
     extra_distance: float = 0.20
     deviation: str = "plane"  # or 'c2c'
     bin_height: float | None = None  # default: tolerance
@@ -59,8 +63,8 @@ class CompareOptions:
     def __post_init__(self) -> None:
         if not self.tolerance > 0 or not self.extra_distance >= self.tolerance:
             raise ParameterError(f"need tolerance > 0 and extra_distance >= tolerance, got {self.tolerance}, {self.extra_distance}")
-        if self.match not in ("class", "geometry"):
-            raise ParameterError(f"match must be 'class' or 'geometry', got {self.match!r}")
+        if self.match not in ("class", "geometry", "hybrid"):
+            raise ParameterError(f"match must be 'class', 'geometry' or 'hybrid', got {self.match!r}")
         if self.deviation not in ("plane", "c2c"):
             raise ParameterError(f"deviation must be 'plane' or 'c2c', got {self.deviation!r}")
 
@@ -193,8 +197,11 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
         dev = np.abs(np.einsum("ij,ij->i", sxyz - rxyz[nearest], n))
     attributed = dist <= opt.extra_distance
     near_el = np.where(attributed, reid[nearest], -1)
-    covered = _covered(sxyz, slab, np.where(dist <= opt.tolerance, reid[nearest], -1), rxyz, rlab, reid,
-                       opt.tolerance, opt.match)
+    scan_el = np.where(dist <= opt.tolerance, reid[nearest], -1)
+    covered = _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, "geometry" if opt.match == "geometry" else "class")
+    if opt.match == "hybrid" and slab is not None:  # geometry alone suffices where no other element is near
+        distinct = ~_ambiguous(rxyz, reid, opt.distinct)
+        covered |= distinct & _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, "geometry")
     ambiguous = _ambiguous(rxyz, reid, opt.tolerance)
     covered &= ~ambiguous
     seen &= ~ambiguous
@@ -251,7 +258,8 @@ def _class_rows(ref: Reference, rlab: np.ndarray, slab: np.ndarray | None,
         info = S3DIS.classes[c]
         rows.append({
             "class": c, "class_name": info.name, "color": list(info.color), "reference_points": int(ref_counts[c]),
-            "scan_points": n_scan, "present": (n_scan > 0) if n_scan is not None else any(e["status"] in ("built", "partial") for e in els),
+            "scan_points": n_scan,
+            "present": any(e["status"] in ("built", "partial") for e in els) if els else bool(n_scan),
             "elements": len(els), **{s: sum(1 for e in els if e["status"] == s) for s in ("built", "partial", "missing", "unobserved")},
             "completion_pct": round(100 * num / den, 2) if den else None,
             "unobserved_share": round(unobs / (den + unobs), 4) if den + unobs else 0.0,

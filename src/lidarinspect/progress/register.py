@@ -73,6 +73,7 @@ def _o3d() -> Any:
         import open3d as o3d
     except ImportError:
         raise MissingDependency("open3d-cpu", "progress", "registering a scan to its design") from None
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)  # no RANSAC chatter on stdout
     return o3d
 
 
