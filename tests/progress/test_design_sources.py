@@ -6,14 +6,13 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 
 from lidarinspect.core.errors import ReadError
 from lidarinspect.core.schema import IGNORE, S3DIS
 from lidarinspect.progress._ifc_source import read_ifc_design
 from lidarinspect.progress._mesh_source import read_mesh_design
 from lidarinspect.progress._urdf_source import read_sdf_design, read_urdf_design
-
-trimesh = pytest.importorskip("trimesh")
 
 
 def _bounds(design, eid):
@@ -182,7 +181,6 @@ def test_sdf_world_with_models_links_and_meshes(tmp_path):
 
 def _ifc_model(path):
     """A small IFC4 model in millimetres: wall, slab, chair, member, and a beam without geometry."""
-    pytest.importorskip("ifcopenshell")
     from ifcopenshell.api import aggregate, context, geometry, project, root, spatial, unit
 
     m = project.create_file(version="IFC4")
@@ -232,7 +230,6 @@ def test_ifc_elements_classes_and_metre_bounds(tmp_path):
 
 
 def test_corrupt_ifc_raises_read_error(tmp_path):
-    pytest.importorskip("ifcopenshell")
     bad = tmp_path / "bad.ifc"
     bad.write_text("ISO-10303-21;\nHEADER;\nthis is not STEP\n")
     with pytest.raises(ReadError, match="bad.ifc"):
@@ -243,7 +240,6 @@ def test_corrupt_ifc_raises_read_error(tmp_path):
 
 
 def test_ifc_class_mapping_rules():
-    pytest.importorskip("ifcopenshell")
     from ifcopenshell.api import aggregate, project, root
 
     from lidarinspect.progress._ifc_source import ifc_class
@@ -268,3 +264,25 @@ def test_ifc_class_mapping_rules():
     for cls, ents in cases.items():
         assert [ifc_class(e) for e in ents] == [S3DIS.id_of(cls)] * len(ents), cls
     assert ifc_class(make("IfcRailing")) == ifc_class(make("IfcMember")) == IGNORE
+
+
+def test_each_source_becomes_a_labelled_reference_cloud(tmp_path):
+    """STL, URDF and IFC through load_reference: area-uniform points carrying the elements' classes."""
+    from lidarinspect.progress import load_reference
+
+    stl = tmp_path / "wall.stl"
+    trimesh.creation.box((4000.0, 200.0, 3000.0)).export(stl)
+    ref = load_reference(stl, spacing=0.05, units="mm", default_class="wall")
+    area = 2 * (4 * 0.2 + 4 * 3 + 0.2 * 3)
+    assert len(ref.cloud) == pytest.approx(area / 0.05**2, rel=0.03)
+    assert set(np.unique(ref.cloud.label)) == {S3DIS.id_of("wall")}
+    ref = load_reference(_urdf_package(tmp_path), spacing=0.05)
+    names = {e["name"]: e for e in ref.elements.values()}
+    door = ref.cloud.points[ref.cloud.fields["element_id"] == names["door_1"]["id"]]
+    assert np.all(door >= [1.95 - 1e-6, 2.5 - 1e-6, -1e-6]) and np.all(door <= [2.05 + 1e-6, 3.5 + 1e-6, 2.0 + 1e-6])
+    assert set(ref.cloud.label[ref.cloud.fields["element_id"] == names["door_1"]["id"]]) == {S3DIS.id_of("door")}
+    ref = load_reference(_ifc_model(tmp_path / "site.ifc"), spacing=0.05)
+    assert ref.unmapped == {"IfcMember": 1}
+    by = {e["name"]: e for e in ref.elements.values()}
+    assert by["Wall A"]["points"] == pytest.approx(by["Wall A"]["area"] / 0.05**2, rel=0.03)
+    assert set(np.unique(ref.cloud.label)) == {S3DIS.id_of("wall"), S3DIS.id_of("floor"), S3DIS.id_of("chair"), 255}

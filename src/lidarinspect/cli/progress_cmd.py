@@ -25,7 +25,10 @@ def progress(
     spacing: Annotated[float, typer.Option(help="Reference sampling spacing for mesh / IFC / URDF designs, m.")] = 0.02,
     units: Annotated[str | None, typer.Option(help="Length unit of mesh files that do not say (mm for SolidWorks).")] = None,
     tolerance: Annotated[float, typer.Option(help="Coverage tolerance, m.")] = 0.05,
-    match: Annotated[str, typer.Option(help="Coverage needs scan points of the element's class (class) or not (geometry).")] = "class",
+    fov: Annotated[str, typer.Option(help="The scanner's vertical field of view 'lo:hi' in degrees (VLP-16: -15:15).")] = "-15:15",
+    max_range: Annotated[float, typer.Option(help="The scanner's range for the visibility analysis, m.")] = 100.0,
+    match: Annotated[str, typer.Option(help="Coverage needs scan points of the element's class (class), not (geometry), "
+                                     "or only near other elements (hybrid).")] = "class",
     deviation: Annotated[str, typer.Option(help="Deviation: plane (to the design surface) or c2c (nearest design point).")] = "plane",
     voxel: Annotated[float, typer.Option(help="Registration voxel (FPFH / RANSAC), m.")] = 0.1,
     init: Annotated[str | None, typer.Option(help="Rough pose scan → design 'x,y,z,yaw_deg' instead of the global search.")] = None,
@@ -47,7 +50,14 @@ def progress(
         except ValueError:
             raise ParameterError(f"--init must be 'x,y,z,yaw_deg' (four numbers), got {init!r}") from None
         rough = rigid_transform(yaw, (x, y, z))
-    opts = CompareOptions(tolerance=tolerance, match=match, deviation=deviation, extra_distance=max(0.2, 2 * tolerance))
+    try:
+        fov_lo, fov_hi = (float(v) for v in fov.split(":"))
+    except ValueError:
+        raise ParameterError(f"--fov must be 'lo:hi' in degrees, got {fov!r}") from None
+    if not -90 <= fov_lo < fov_hi <= 90:
+        raise ParameterError(f"--fov needs -90 <= lo < hi <= 90, got {fov!r}")
+    opts = CompareOptions(tolerance=tolerance, match=match, deviation=deviation, extra_distance=max(0.2, 2 * tolerance),
+                          fov_deg=(fov_lo, fov_hi), max_range=max_range)
     run = run_progress(scan, design, register_scan=not no_register, init=rough, scan_labels=scan_labels,
                        reference_labels=reference_labels, model=model, backend=backend,
                        trajectory=None if trajectory == "none" else trajectory, spacing=spacing, units=units,

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import PointCloudError
 
-__all__ = ["LabelledMesh"]
+__all__ = ["LabelledMesh", "triangle_geometry", "sample_triangles"]
 
 
 @dataclass
@@ -117,3 +117,30 @@ class LabelledMesh:
     def load_npz(cls, path: Any) -> LabelledMesh:
         with np.load(path, allow_pickle=False) as z:
             return cls(z["vertices"], z["faces"], z["label"], z["element"])
+
+
+def triangle_geometry(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Area and unit normal (right-hand rule) of each triangle.
+
+    Shapes:
+        tri: (k, 3, 3) → area (k,), normal (k, 3)
+    """
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    return area, cross / np.maximum(2 * area[:, None], 1e-12)
+
+
+def sample_triangles(tri: np.ndarray, area: np.ndarray, spacing: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Area-uniform random points, expected density 1 / spacing² (a triangle of area a gets
+    floor(a / spacing² + u) points), and the triangle each lies on.
+
+    Shapes:
+        tri: (k, 3, 3); area: (k,) (0 to skip a triangle) → points (n, 3), face (n,) int
+    """
+    count = np.floor(area / spacing**2 + rng.random(len(area))).astype(np.int64)
+    face = np.repeat(np.arange(len(count)), count)
+    u, v = rng.random(len(face)), rng.random(len(face))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    v0 = tri[face, 0]
+    return v0 + u[:, None] * (tri[face, 1] - v0) + v[:, None] * (tri[face, 2] - v0), face

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import MissingField, ParameterError, ReadError
-from ..core.mesh import LabelledMesh
+from ..core.mesh import LabelledMesh, sample_triangles, triangle_geometry
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, S3DIS
 from ._clusters import voxel_components
@@ -68,16 +68,8 @@ def sample_mesh(mesh: LabelledMesh, spacing: float = 0.02, seed: int = 0) -> Poi
         raise ParameterError(f"spacing must be a positive number of metres, got {spacing!r}")
     rng = np.random.default_rng([int(seed), 0x5A3])
     tri = mesh.vertices[mesh.faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    normal = cross / np.maximum(2 * area[:, None], 1e-12)
-    count = np.floor(area / spacing**2 + rng.random(len(area))).astype(np.int64)
-    face = np.repeat(np.arange(len(count)), count)
-    u, v = rng.random(len(face)), rng.random(len(face))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    v0 = tri[face, 0]
-    pts = v0 + u[:, None] * (tri[face, 1] - v0) + v[:, None] * (tri[face, 2] - v0)
+    area, normal = triangle_geometry(tri)
+    pts, face = sample_triangles(tri, area, spacing, rng)
     fields = {"label": mesh.label[face], "element_id": mesh.element[face], "normal": normal[face].astype(np.float32)}
     return PointCloud.from_absolute(pts, fields=fields, schema="s3dis", metadata={"source": "design", "spacing": spacing})
 

@@ -115,6 +115,10 @@ def _fmt(v: Any, pct: bool = False) -> str:
     return str(v)
 
 
+def _cm(v: float | None) -> str:
+    return "n/a" if v is None else f"{100 * v:.2f} cm"
+
+
 def _markdown(run: ProgressRun, images: dict[str, str]) -> str:
     d = run.to_dict()
     comp = d["completion"]
@@ -123,12 +127,16 @@ def _markdown(run: ProgressRun, images: dict[str, str]) -> str:
              f"- design: `{d['inputs']['design']}` ({d['inputs']['reference_points']:,} reference points)",
              f"- **overall completion: {_fmt(comp['completion_pct'], True)}** — elements built {comp['built']}, "
              f"partial {comp['partial']}, missing {comp['missing']}, unobserved {comp['unobserved']}"]
+    if not d["inputs"]["trajectory"]:
+        lines.append("- **no trajectory**: every design surface counted as observable, so elements the scanner never "
+                     "looked at (ceilings, high beams) may be reported missing; pass `--trajectory`")
     if d["registration"]:
         r = d["registration"]
         lines.append(f"- registration: fitness {r['fitness']:.3f}, inlier RMSE {r['inlier_rmse'] * 100:.2f} cm, "
                      f"rotation {r['rotation_deg']:.3f}°, translation {r['translation_m']:.3f} m")
     dev = d["deviation"]
-    lines += [f"- deviation ({dev['method']}): mean {_fmt(dev['mean'])} m, p95 {_fmt(dev['p95'])} m, max {_fmt(dev['max'])} m", "",
+    lines += [f"- deviation ({dev['method']}): mean {_cm(dev['mean'])}, p95 {_cm(dev['p95'])}, max {_cm(dev['max'])} "
+              f"over {dev['points']:,} scan points within {d['options']['extra_distance']} m of the design", "",
               "## Classes", "", "| class | reference pts | scan pts | present | built | partial | missing | unobserved | completion |",
               "|---|---:|---:|:-:|---:|---:|---:|---:|---:|"]
     for c in d["classes"]:
@@ -136,11 +144,11 @@ def _markdown(run: ProgressRun, images: dict[str, str]) -> str:
                      f"| {c['built']} | {c['partial']} | {c['missing']} | {c['unobserved']} | {_fmt(c['completion_pct'], True)} |")
     lines += ["", f"![completion]({images['completion']})", "", f"![status map]({images['status_map']})", "",
               f"![deviation]({images['deviation']})", "", "## Missing and partial elements", "",
-              "| id | name | class | status | completion | coverage | mean dev (m) |", "|---:|---|---|---|---:|---:|---:|"]
+              "| id | name | class | status | completion | coverage | mean deviation |", "|---:|---|---|---|---:|---:|---:|"]
     for e in d["elements"]:
         if e["status"] in ("missing", "partial"):
             lines.append(f"| {e['id']} | {e['name']} | {e['class_name']} | {e['status']} | {_fmt(e['completion'])} "
-                         f"| {e['coverage']:.2f} | {_fmt(e['deviation']['mean'])} |")
+                         f"| {e['coverage']:.2f} | {_cm(e['deviation']['mean'])} |")
     lines += ["", "## Extra and out-of-place objects", ""]
     if not d["extras"]:
         lines.append("None.")

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, WriteError
+from ..core.mesh import sample_triangles, triangle_geometry
 from ..core.pointcloud import PointCloud
 from ..core.schema import S3DIS
 from ..io.las import write_las
@@ -92,23 +93,16 @@ def sample_design(design: BuildingDesign, spacing: float = 0.02, seed: int = 0, 
     rng = np.random.default_rng([int(seed), 0xDE5])
     mesh = design.mesh
     tri, src = _split(mesh.vertices[mesh.faces], 0.25)
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    normal = cross / np.maximum(2 * area[:, None], 1e-12)
+    area, normal = triangle_geometry(tri)
     if surfaces == "exposed":  # whole faces that face no air or lie inside a solid get no points
         area = np.where(_maybe_exposed(design, tri, normal), area, 0.0)
-    count = np.floor(area / spacing**2 + rng.random(len(area))).astype(np.int64)
-    face = np.repeat(np.arange(len(count)), count)
-    u, v = rng.random(len(face)), rng.random(len(face))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    v0 = tri[face, 0]
-    pts = v0 + u[:, None] * (tri[face, 1] - v0) + v[:, None] * (tri[face, 2] - v0)
+    pts, face = sample_triangles(tri, area, spacing, rng)
     nrm = normal[face]
     if surfaces == "exposed":
         probe = pts + _EPS * nrm
         lo, hi = _air(design)
         air = np.all((probe > lo) & (probe < hi), axis=1)
+        count = np.bincount(face, minlength=len(area))  # points per face, grouped in face order
         keep = air & ~_in_solids(probe, count, tri, normal, design.solids)
         pts, nrm, face = pts[keep], nrm[keep], face[keep]
     fields = {"label": mesh.label[src[face]], "element_id": mesh.element[src[face]], "normal": nrm.astype(np.float32)}
