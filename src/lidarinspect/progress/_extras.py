@@ -8,7 +8,6 @@ import numpy as np
 
 from ..core.schema import IGNORE, S3DIS
 from ._clusters import voxel_components
-from .reference import Reference
 
 __all__ = ["extra_objects"]
 
@@ -18,7 +17,7 @@ _SIZE = 0.35  # relative tolerance on the footprint / height when matching a clu
 
 def extra_objects(
     xyz: np.ndarray, labels: np.ndarray | None, far: np.ndarray, dist: np.ndarray, elements: list[dict[str, Any]],
-    ref: Reference, voxel: float = 0.1, min_points: int = 50,
+    voxel: float = 0.1, min_points: int = 50,
 ) -> tuple[list[dict[str, Any]], np.ndarray]:
     """Clusters of the ``far`` scan points with at least ``min_points`` points.
 

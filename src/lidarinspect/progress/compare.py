@@ -152,7 +152,7 @@ def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_
                 opt: CompareOptions) -> np.ndarray:
     """Observability of one representative per (element, analysis voxel), spread to its points."""
     key = np.floor((ref_xyz - ref_xyz.min(0)) / opt.analysis_voxel).astype(np.int64)
-    groups, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
     seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range)
     return seen[inverse.reshape(-1)]
 
@@ -206,7 +206,7 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
     covered &= ~ambiguous
     seen &= ~ambiguous
     elements = _element_rows(ref, rxyz, reid, covered, seen, near_el, dev, opt)
-    extras, cluster = extra_objects(sxyz, slab, ~attributed, dist, elements, ref, opt.extra_voxel, opt.min_extra_points)
+    extras, cluster = extra_objects(sxyz, slab, ~attributed, dist, elements, opt.extra_voxel, opt.min_extra_points)
     classes, completion = _class_rows(ref, rlab, slab, elements)
     dev_summary = {**_stats(dev[attributed]), "method": opt.deviation, "unattributed_points": int((~attributed).sum())}
     return ProgressResult(classes, elements, completion, dev_summary, extras,
