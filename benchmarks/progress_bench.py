@@ -41,18 +41,11 @@ from lidarinspect.progress import (  # noqa: E402
     transform_error,
 )
 from lidarinspect.segment import Segmenter  # noqa: E402
-from lidarinspect.sim.building_survey import simulate_building_survey, write_building_survey  # noqa: E402
-
-
-def _truth_completion(ref, truth: dict[int, dict]) -> dict[int, float]:
-    z = ref.cloud.points[:, 2]
-    eid = ref.cloud.fields["element_id"]
-    out = {}
-    for i, t in truth.items():
-        zz = z[eid == i]
-        f = t["fraction"]
-        out[i] = float(np.mean(zz <= zz.min() + f * (zz.max() - zz.min()) + 1e-6)) if 0 < f < 1 else float(f)
-    return out
+from lidarinspect.sim.building_survey import (  # noqa: E402
+    simulate_building_survey,
+    truth_completion,
+    write_building_survey,
+)
 
 
 def _score(result, truth: dict[int, dict], tc: dict[int, float]) -> dict:
@@ -100,7 +93,7 @@ def main() -> None:
             for e in ref.elements.values():  # the GLB node names carry the simulator's element ids
                 assert int(re.search(r"#(\d+)", e["name"]).group(1)) == e["id"], e["name"]
             truth = {int(k): v for k, v in survey.truth.items()}
-            tc = _truth_completion(ref, truth)
+            tc = truth_completion(ref.cloud.points[:, 2], ref.cloud.fields["element_id"], truth)
             sensors = load_trajectory(paths["poses"])
             scan = survey.scan
             moved = scan.points @ offset[:3, :3].T + offset[:3, 3]

@@ -6,8 +6,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from _buildings import FAST, ROOMS, SEED
+from lidarinspect import io
 from lidarinspect.progress import load_reference
 from lidarinspect.sim.building_survey import simulate_building_survey, write_building_survey
 
@@ -36,6 +38,9 @@ def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
     assert "| wall |" in md and "completion.png" in md
     for name in ("completion.png", "deviation.png", "status_map.png", "deviation.ply"):
         assert (out / name).stat().st_size > 1000
+    heat = io.read(out / "deviation.ply")
+    assert len(heat) == len(sv.scan) and {"deviation", "design_element", "extra_object"} <= set(heat.fields)
+    assert float(heat.fields["deviation"].mean()) == pytest.approx(result["deviation"]["mean"], abs=0.01)
     assert not list(out.glob("*.part"))
 
 

@@ -8,16 +8,11 @@ from lidarinspect.core.errors import ParameterError, PointCloudError
 from lidarinspect.core.mesh import LabelledMesh
 from lidarinspect.progress import CompareOptions, DesignModel, compare, reference_from_design
 from lidarinspect.sim._building_parts import boxes_mesh
+from lidarinspect.sim.building_survey import truth_completion
 
 
 def _truth_completion(ref, truth):
-    z, eid = ref.cloud.points[:, 2], ref.cloud.fields["element_id"]
-    out = {}
-    for i, t in truth.items():
-        zz = z[eid == i]
-        f = t["fraction"]
-        out[i] = float(np.mean(zz <= zz.min() + f * (zz.max() - zz.min()) + 1e-6)) if 0 < f < 1 else float(f)
-    return out
+    return truth_completion(ref.cloud.points[:, 2], ref.cloud.fields["element_id"], truth)
 
 
 @pytest.mark.parametrize("stage", [0.4, 0.7, 0.95])

@@ -31,11 +31,9 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, S3DIS
 from ._clusters import voxel_components
 from ._design import DesignModel
+from ._mesh_source import MESH_SUFFIXES, read_mesh_design
 
 __all__ = ["Reference", "load_reference", "sample_mesh", "reference_from_design", "save_reference"]
-
-MESH_SUFFIXES = (".stl", ".obj", ".off", ".glb", ".gltf")
-
 
 @dataclass
 class Reference:
@@ -86,9 +84,7 @@ def reference_from_design(model: DesignModel, spacing: float = 0.02, seed: int =
 
 def _read_design_model(path: Path, units: str | None, default_class: str | int | None) -> DesignModel | None:
     suffix = path.suffix.lower()
-    if suffix in MESH_SUFFIXES or (suffix == ".ply" and _ply_has_faces(path)):
-        from ._mesh_source import read_mesh_design
-
+    if suffix in MESH_SUFFIXES and (suffix != ".ply" or _ply_has_faces(path)):  # a PLY may be a point cloud
         return read_mesh_design(path, units=units, default_class=default_class)
     if suffix == ".urdf":
         from ._urdf_source import read_urdf_design

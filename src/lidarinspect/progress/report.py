@@ -9,7 +9,8 @@
   status, extra objects marked);
 * ``report.md`` and ``report.html`` (the same content; the HTML embeds the plots);
 * ``deviation.ply`` — the scan in design coordinates with fields ``deviation`` (m),
-  ``design_element`` and an rgb heat map (blue 0 → red ≥ 2 × tolerance).
+  ``design_element``, ``extra_object`` (cluster id of ``extras``, -1: none) and an rgb heat map
+  (blue 0 → red ≥ 2 × tolerance).
 
 Every file is written to a temporary name and renamed; matplotlib is imported lazily.
 """
@@ -35,12 +36,13 @@ STATUS_COLORS = {"built": "#2e9e44", "partial": "#f0a020", "missing": "#d62728",
 
 
 def heatmap_cloud(run: ProgressRun) -> PointCloud:
-    """The aligned scan with ``deviation``, ``design_element`` and a blue → red ``rgb`` ramp."""
+    """The aligned scan with ``deviation``, ``design_element``, ``extra_object`` and a blue → red ``rgb`` ramp."""
     dev = run.result.deviation.astype(np.float32)
     top = 2 * float(run.result.options["tolerance"])
     u = np.clip(dev / top, 0, 1)
     rgb = np.stack([255 * u, 255 * (1 - np.abs(2 * u - 1)), 255 * (1 - u)], axis=1).astype(np.uint8)
-    fields = {"deviation": dev, "design_element": run.result.nearest_element, "rgb": rgb}
+    fields = {"deviation": dev, "design_element": run.result.nearest_element, "extra_object": run.result.extra_cluster,
+              "rgb": rgb}
     if run.scan_labels is not None:
         fields["label"] = run.scan_labels
     return PointCloud(run.scan.xyz, run.scan.offset, fields=fields, schema="s3dis", metadata={"source": "progress"})

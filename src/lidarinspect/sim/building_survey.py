@@ -50,7 +50,7 @@ from .robot_path import OdometryDrift, merge_scans, odometry_poses, plan_path
 from .vlp16 import VLP16
 
 __all__ = ["BuildingSurvey", "simulate_building_survey", "write_building_survey", "sample_design", "design_fingerprint",
-           "write_design_glb"]
+           "write_design_glb", "truth_completion"]
 
 _EPS = 0.005  # m: how far off a surface the air test looks
 
@@ -108,6 +108,22 @@ def sample_design(design: BuildingDesign, spacing: float = 0.02, seed: int = 0, 
     fields = {"label": mesh.label[src[face]], "element_id": mesh.element[src[face]], "normal": nrm.astype(np.float32)}
     return PointCloud(pts, fields=fields, schema="s3dis",
                       metadata={"source": "design", "spacing": spacing, "surfaces": surfaces})
+
+
+def truth_completion(z: np.ndarray, element_id: np.ndarray, truth: dict[int, dict[str, Any]]) -> dict[int, float]:
+    """The true built share of each element's design points: the points below (built fraction × the
+    element's height) — walls rise in courses from the bottom — so it is area-weighted when the points
+    are area-uniform. What :mod:`lidarinspect.progress` estimates, for benchmarks and tests.
+
+    Shapes:
+        z, element_id: (n,) heights and element ids of the design (reference) points
+    """
+    out = {}
+    for i, t in truth.items():
+        zz = z[element_id == i]
+        f = t["fraction"]
+        out[i] = float(np.mean(zz <= zz.min() + f * (zz.max() - zz.min()) + 1e-6)) if 0 < f < 1 and len(zz) else float(f)
+    return out
 
 
 def write_design_glb(design: BuildingDesign, path: Any) -> None:
