@@ -24,6 +24,7 @@ app = typer.Typer(
 )
 
 def _register_subcommands() -> None:
+    from .compile_cmd import compile_model
     from .evaluate_cmd import evaluate
     from .export_cmd import export
     from .models_cmd import models
@@ -39,6 +40,7 @@ def _register_subcommands() -> None:
     app.command(name="evaluate")(evaluate)
     app.command(name="segment")(segment)
     app.command(name="export")(export)
+    app.command(name="compile")(compile_model)
     app.command(name="progress")(progress)
     app.command(name="reference")(reference)
     app.command(name="view")(view)

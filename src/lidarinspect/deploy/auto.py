@@ -20,15 +20,30 @@ from typing import Any
 import numpy as np
 
 from ..core._atomic import atomic_path
-from ..core.errors import LidarInspectError, ParameterError
+from ..core.errors import LidarInspectError, MissingDependency, ParameterError
 from ._cache import cache_root, model_key
 
 __all__ = ["AutoBackend", "CANDIDATES", "TOLERANCE"]
 
-#: backends raced by 'auto' (torch-compile only when asked: its first compilation is slow)
+#: backends raced by 'auto' (torch-compile only when asked: its first compilation is slow; tvm
+#: joins when the model was tuned for this machine and shape)
 CANDIDATES = ("torch", "onnxruntime", "openvino")
 #: max |Δ log-probability| against eager for a float32 backend to keep parity
 TOLERANCE = 1e-4
+
+
+def _tuned_tvm(model: Any, shape: tuple[int, int, int], candidates: tuple[str, ...]) -> tuple[str, ...]:
+    """('tvm',) when TVM is installed and this model and shape were tuned for this machine
+    (`lidarinspect compile --trials N`); an untuned TVM build is too slow to be worth racing."""
+    if "tvm" in candidates:
+        return ()
+    try:
+        from ._tvm_env import parse_target
+        from .tvm_compile import is_tuned
+
+        return ("tvm",) if is_tuned(model, shape, parse_target("native")) else ()
+    except MissingDependency:
+        return ()
 
 
 class AutoBackend:
@@ -43,6 +58,7 @@ class AutoBackend:
         self.model, self.device, self.threads = model, device, threads
         self.candidates, self.repeats = tuple(candidates), int(repeats)
         self.chosen: Any = None
+        self._extra: tuple[str, ...] = ()
         self.report: dict[str, Any] = {}
 
     def _race(self, shape: tuple[int, int, int]) -> dict[str, Any]:
@@ -50,7 +66,7 @@ class AutoBackend:
 
         x = (np.random.default_rng(0).random(shape) * 3).astype(np.float32)
         built, timings, parity, skipped = {}, {}, {}, {}
-        for name in self.candidates:
+        for name in self.candidates + self._extra:
             try:
                 be = make_backend(name, self.model, device=self.device, threads=self.threads)
                 be.warmup(shape)
@@ -78,7 +94,8 @@ class AutoBackend:
     def warmup(self, shape: tuple[int, int, int]) -> None:
         import torch
 
-        key = model_key(self.model, tuple(shape), self.candidates, self.threads, torch.__version__)
+        self._extra = _tuned_tvm(self.model, tuple(shape), self.candidates)
+        key = model_key(self.model, tuple(shape), self.candidates + self._extra, self.threads, torch.__version__)
         path = cache_root() / "auto" / f"{key}.json"
         self._built: dict[str, Any] = {}
         if path.is_file():

@@ -17,7 +17,7 @@ from ..core.errors import MissingTool, ParameterError
 __all__ = ["BACKENDS", "ALIASES", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
-BACKENDS = ("torch", "torch-compile", "onnxruntime", "openvino", "openvino-bf16", "auto")
+BACKENDS = ("torch", "torch-compile", "onnxruntime", "openvino", "openvino-bf16", "tvm", "auto")
 #: other names accepted for a backend
 ALIASES = {"compile": "torch-compile"}
 
@@ -113,6 +113,10 @@ def make_backend(name: str, model: Any, **options: Any) -> Backend:
         from .openvino_backend import OpenVinoBackend
 
         return OpenVinoBackend(model, precision="bf16" if name.endswith("bf16") else "f32", **options)
+    if name == "tvm":
+        from .tvm_backend import TvmBackend
+
+        return TvmBackend(model, **options)
     if name == "auto":
         from .auto import AutoBackend
 

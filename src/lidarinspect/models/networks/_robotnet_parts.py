@@ -24,6 +24,14 @@ from ..ops import gather
 __all__ = ["pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
 
+def _graph_export() -> bool:
+    """Whether ``torch.export`` is tracing (the TVM backend). The per-rank loops that keep eager
+    PyTorch in cache unroll there into chains of k gathers that TVM fuses into one huge kernel
+    MetaSchedule cannot tune; traced, the ranks are gathered at once and summed (same function,
+    the sum in another order)."""
+    return torch.compiler.is_exporting()
+
+
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
     """A kernel-1 convolution applied to channels-last ``x``: (..., C_in) → (..., C_out)."""
     return F.linear(x, conv.weight.reshape(conv.out_channels, -1), conv.bias)
@@ -51,6 +59,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         offsets = (torch.arange(b, device=idx.device, dtype=idx.dtype) * n).reshape(b, 1, 1)
         tap = torch.arange(kk, device=idx.device, dtype=idx.dtype)
         pick = (idx[..., :kk] + offsets) * kk + tap  # row of (neighbour j, tap j), (B, N, K)
+        if _graph_export():  # one gather and one sum: a compact reduction for graph compilers
+            out = rows.index_select(0, pick.reshape(-1)).reshape(b, n, kk, c_out).sum(2)
+            return out + conv.bias if conv.bias is not None else out
         out = rows.index_select(0, pick[..., 0].reshape(-1))
         for j in range(1, kk):
             out = out + rows.index_select(0, pick[..., j].reshape(-1))
@@ -65,6 +76,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         b, n, c = x.shape
         m = c_out // c
         x = x.unsqueeze(-1).expand(b, n, c, m).reshape(b, n, c * m)  # repeat_interleave
+    if _graph_export():
+        out = (gather(x, idx[..., :kk]) * conv.weight[:, 0, :].t()).sum(2)
+        return out + conv.bias if conv.bias is not None else out
     out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
     for j in range(1, kk):
         out = out + gather(x, idx[..., j]) * conv.weight[:, 0, j]
@@ -236,6 +250,9 @@ class Block(nn.Module):
         # ReLU(neighbour_j − centre_i) is [edge feature; weight] of the pair (i, j)
         neighbour = moved + F.pad(F.linear(feats, we[:, 3:], self.edge_conv.bias), (0, width))
         centre = moved - F.pad(self.local.delta_conv.bias, (width, 0))
+        if _graph_export():  # all ranks at once: one fused reduction in TVM (see _graph_export)
+            pair = (gather(neighbour, idx) - centre.unsqueeze(2)).relu()  # (B, N, k, 2·width)
+            return torch.cat([(pair[..., :width] * pair[..., width:]).sum(2), feats], -1)
         total = torch.zeros_like(moved[..., :width])
         for j in range(idx.shape[-1]):
             pair = gather(neighbour, idx[..., j]).sub_(centre).relu_()  # (B, N, 2·width)

@@ -1,0 +1,132 @@
+"""A model to a TVM library: ``torch.export`` → Relax → (tuned) build → a cached shared library.
+
+Shapes: the library is built for one input shape (B, N, C) — TVM schedules are tuned per shape —
+and maps (B, N, C) float32 to (B, N, K) log-probabilities.
+
+Each model, shape and target gets a folder ``cache_root()/tvm/<key>/`` (the key hashes the weights,
+the shape, the target and TVM's version, so a changed model never reuses a stale artefact) holding
+the MetaSchedule database (``database_*.json``, reused and extended by every later tune), the
+tuning history (``tuning.json``) and the libraries built from it, one per state of the database.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ..core._atomic import atomic_path
+from ..core.errors import ParameterError
+from ._cache import cache_root, model_key
+from ._tvm_env import cross_compiler, import_tvm, is_host_target, target_text
+
+__all__ = ["to_relax", "fuse_for_tuning", "workspace", "is_tuned", "build_library", "load_library", "tuning_history"]
+
+
+def to_relax(model: Any, shape: tuple[int, int, int]) -> Any:
+    """The model as a Relax ``IRModule`` with its weights bound, traced by ``torch.export`` at ``shape``."""
+    import torch
+
+    import_tvm()
+    from tvm.relax.frontend.torch import from_exported_program
+
+    if len(shape) != 3 or min(shape) < 1:
+        raise ParameterError(f"a TVM build needs an input shape (B, N, C) of positive sizes, got {shape}")
+    example = torch.rand(*shape, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        exported = torch.export.export(model.eval(), (example,))
+    return from_exported_program(exported, keep_params_as_input=False)
+
+
+def fuse_for_tuning(mod: Any, target: Any) -> Any:
+    """Legalize and fuse ``mod`` as MetaSchedule's ``compile_relax`` does, so tuned tasks match the build."""
+    tvm = import_tvm()
+    from tvm import relax
+    from tvm.relax import pipeline
+
+    passes = [*pipeline.library_dispatch_passes(target), relax.transform.LegalizeOps(),
+              relax.transform.AnnotateTIROpPattern(), relax.transform.FoldConstant(), relax.transform.FuseOps(),
+              relax.transform.FuseTIR()]
+    with target:
+        return tvm.transform.Sequential(passes)(mod)
+
+
+def workspace(model: Any, shape: tuple[int, int, int], target: Any, create: bool = True) -> Path:
+    """The cache folder of this model, input shape and target (created unless ``create=False``)."""
+    tvm = import_tvm()
+    key = model_key(model, tuple(int(s) for s in shape), target_text(target), tvm.__version__)
+    path = cache_root() / "tvm" / f"{type(model).__name__.lower()}-{key}"
+    if create:
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def is_tuned(model: Any, shape: tuple[int, int, int], target: Any) -> bool:
+    """Whether the workspace of this model, shape and target holds tuning records."""
+    return _records_digest(workspace(model, shape, target, create=False)) != "untuned"
+
+
+def tuning_history(work: Path) -> dict[str, Any]:
+    """``tuning.json`` of a workspace: total trials so far and one entry per tuning run."""
+    path = work / "tuning.json"
+    if path.is_file():
+        return json.loads(path.read_text(encoding="utf-8"))
+    return {"trials": 0, "runs": []}
+
+
+def _records_digest(work: Path) -> str:
+    records = work / "database_tuning_record.json"
+    if not records.is_file() or records.stat().st_size == 0:
+        return "untuned"
+    return hashlib.sha256(records.read_bytes()).hexdigest()[:16]
+
+
+def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Path | None = None,
+                  contract: dict[str, Any] | None = None) -> Path:
+    """Build (or reuse) the library of ``model`` at ``shape`` for ``target`` with the best schedules in
+    its workspace's database (none yet: TVM's untuned default). Returns the library path; a JSON
+    with the same stem beside it records the shape, target, trials and ``contract``. A target of
+    another machine (an aarch64 robot) is cross-compiled (needs its ``<triple>-g++``)."""
+    tvm = import_tvm()
+    from tvm.s_tir import meta_schedule as ms
+
+    work = workspace(model, shape, target)
+    digest = _records_digest(work)
+    lib = work / f"lib-{digest}.so"
+    if not lib.is_file():
+        mod = to_relax(model, shape)
+        if digest == "untuned":
+            executable = tvm.compile(mod, target=target)
+        else:
+            database = ms.database.JSONDatabase(path_workload=str(work / "database_workload.json"),
+                                                path_tuning_record=str(work / "database_tuning_record.json"))
+            executable = ms.relax_integration.compile_relax(database, mod, target, params=None)
+        fcompile = cross_compiler(target)
+        with tempfile.TemporaryDirectory(dir=work) as scratch, atomic_path(lib) as tmp:
+            so = Path(scratch) / "lib.so"  # export_library picks the linker by the suffix
+            executable.export_library(str(so), **({"fcompile": fcompile} if fcompile else {}))
+            so.replace(tmp)
+    meta = {"shape": list(shape), "target": target_text(target), "runs_here": is_host_target(target),
+            "tvm": tvm.__version__, "trials": tuning_history(work)["trials"], "database": digest,
+            "contract": contract}
+    (work / f"lib-{digest}.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
+    if out is None:
+        return lib
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        tmp.write_bytes(lib.read_bytes())
+    with atomic_path(out.with_suffix(".json")) as tmp:
+        tmp.write_text(json.dumps(meta, indent=2), encoding="utf-8")
+    return out
+
+
+def load_library(path: Path, device: str = "cpu") -> Any:
+    """A Relax virtual machine over a library built for this machine."""
+    tvm = import_tvm()
+    from tvm import relax
+
+    lib = tvm.runtime.load_module(str(path))
+    return relax.VirtualMachine(lib, tvm.cpu() if device == "cpu" else tvm.device(device))
