@@ -1,12 +1,15 @@
 """Model runtime on every backend — seed 000 Figs. 9–10 on this machine.
 
     python benchmarks/runtime_bench.py [--points 1000] [--batches 1,16] [--repeats 10]
-        [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16] [--threads 2]
+        [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm] [--threads 2]
 
-RobotNet (8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
+RobotNet (the shipped robotnet-catenary: 8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
 each batch size; every figure is the median of --repeats timed forwards after a warm-up (the
-compiled backends' compilation is reported separately). Parity against eager is printed for
+compiled backends' compilation is reported separately). ``tvm`` runs the library tuned for
+batch 1 × --points (`lidarinspect compile --points N --batch 1 --trials T`, or
+benchmarks/tvm_trials_bench.py; untuned without them; its trial count is printed); a batch of 16
+runs as 16 calls of it. Parity against eager is printed for
 each backend: the largest |Δ log-probability| (a kNN near-tie flipped by float rounding shows up
 here), its 99.9th percentile, and the share of identical arg-max labels.
 """
@@ -37,7 +40,8 @@ def main() -> None:
     p.add_argument("--points", type=int, default=1000)
     p.add_argument("--batches", default="1,16")
     p.add_argument("--repeats", type=int, default=10)
-    p.add_argument("--backends", default="torch,torch-compile,onnxruntime,openvino,openvino-bf16")
+    p.add_argument("--backends", default="torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm")
+    p.add_argument("--model", default="robotnet-catenary", help="a shipped name or a RobotNet checkpoint")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--skip-baselines", action="store_true")
     args = p.parse_args()
@@ -46,17 +50,24 @@ def main() -> None:
 
     from lidarinspect.deploy import make_backend
     from lidarinspect.models import create_model
+    from lidarinspect.models.pretrained import resolve_checkpoint
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    robotnet = create_model("robotnet", num_classes=8, in_channels=3).eval()
+    robotnet = resolve_checkpoint(args.model).build_model().eval()
     backends = {}
     for name in args.backends.split(","):
         t0 = time.perf_counter()
         be = make_backend(name, robotnet, threads=args.threads)
         be.warmup((1, args.points, 3))
         backends[name] = be
-        print(f"backend {name:<12} ready in {time.perf_counter() - t0:6.1f} s (export / compile included)", flush=True)
+        extra = ""
+        if name == "tvm":
+            from lidarinspect.deploy.tvm_compile import tuning_history
+
+            extra = f"; {tuning_history(be.library.parent)['trials']} tuning trials, {be.library.name}"
+        print(f"backend {name:<12} ready in {time.perf_counter() - t0:6.1f} s (export / compile included{extra})",
+              flush=True)
     eager = backends.get("torch") or make_backend("torch", robotnet, threads=args.threads)
     rows = []
     for b in (int(v) for v in args.batches.split(",")):

@@ -21,7 +21,7 @@ def _cache(tmp_path, monkeypatch):
 def test_builds_here_and_reports_speed_and_parity_against_eager(capsys):
     assert main(["compile", "--model", "robotnet-catenary", "--points", "48", "--batch", "2"]) == 0
     out = " ".join(capsys.readouterr().out.split())
-    assert "robotnet at 2×48×3" in out and "lib-untuned.so" in out and "0 trials" in out
+    assert "robotnet at 2×48×3" in out and "-untuned.so" in out and "0 trials" in out
     assert "labels identical 100.00 %" in out and "× eager" in out
 
 

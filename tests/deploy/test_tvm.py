@@ -91,7 +91,7 @@ def test_the_library_cache_is_reused_and_invalidated_when_the_model_changes():
     with torch.no_grad():
         model.b.bias.add_(1.0)
     changed = tvm_compile.build_library(model, (1, 32, 3), target)
-    assert changed.parent != first.parent
+    assert changed != first and changed.parent == first.parent  # a new library; the tuning workspace is kept
     x = _batch((1, 32, 3))
     be = make_backend("tvm", model)
     assert np.abs(be(x) - TorchBackend(model)(x)).max() <= 1e-4  # the changed weights, not the stale ones
@@ -193,7 +193,7 @@ def test_a_metaschedule_tune_through_a_real_rpc_tracker_and_the_tuned_module_run
     assert history["runs"][0]["device"] == f"rpc 127.0.0.1:{rpc_device.port} key robot"
     assert tvm_compile.is_tuned(model, shape, target)
     lib = tvm_compile.build_library(model, shape, target)
-    assert lib.name != "lib-untuned.so"
+    assert not lib.name.endswith("-untuned.so")
     x = _batch(shape, seed=9)
     out = make_backend("tvm", model)(x)  # the tuned module runs here …
     assert np.abs(out - TorchBackend(model)(x)).max() <= 1e-4

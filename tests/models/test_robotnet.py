@@ -155,3 +155,17 @@ def test_small_clouds_and_options():
 def test_size_is_the_documented_one(net):
     assert n_params(net) == 161_586
     assert n_params(create_model("robotnet", num_classes=8)) == 161_586
+
+
+def test_the_graph_export_form_equals_the_eager_rank_loops(net, monkeypatch):
+    """Under torch.export the per-rank loops become one gather and one sum (for TVM): same outputs."""
+    from lidarinspect.models.networks import _robotnet_parts
+
+    x = cloud(2, 120, seed=5)
+    with torch.no_grad():
+        eager = net(x)
+        monkeypatch.setattr(_robotnet_parts, "_graph_export", lambda: True)
+        vectorised = net(x)
+        exported = torch.export.export(net, (x,)).module()(x)
+    assert torch.allclose(vectorised, eager, atol=1e-4)
+    assert torch.allclose(exported, eager, atol=1e-4)

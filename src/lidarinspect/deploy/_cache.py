@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_root", "model_key"]
+__all__ = ["cache_root", "model_key", "structure_key"]
 
 
 def cache_root() -> Path:
@@ -29,6 +29,17 @@ def model_key(model: Any, *extra: object) -> str:
         t = tensor.detach().cpu().contiguous()
         h.update(f"{name}:{tuple(t.shape)}:{t.dtype}".encode())
         h.update(t.numpy().tobytes())
+    for e in extra:
+        h.update(repr(e).encode())
+    return h.hexdigest()[:24]
+
+
+def structure_key(model: Any, *extra: object) -> str:
+    """Like :func:`model_key`, but of the architecture only (parameter names, shapes, dtypes):
+    what a compiler's tuning depends on, so a retrained model keeps its tuning."""
+    h = hashlib.sha256(f"{type(model).__module__}.{type(model).__qualname__}".encode())
+    for name, tensor in model.state_dict().items():
+        h.update(f"{name}:{tuple(tensor.shape)}:{tensor.dtype}".encode())
     for e in extra:
         h.update(repr(e).encode())
     return h.hexdigest()[:24]

@@ -3,10 +3,12 @@
 Shapes: the library is built for one input shape (B, N, C) — TVM schedules are tuned per shape —
 and maps (B, N, C) float32 to (B, N, K) log-probabilities.
 
-Each model, shape and target gets a folder ``cache_root()/tvm/<key>/`` (the key hashes the weights,
-the shape, the target and TVM's version, so a changed model never reuses a stale artefact) holding
-the MetaSchedule database (``database_*.json``, reused and extended by every later tune), the
-tuning history (``tuning.json``) and the libraries built from it, one per state of the database.
+Each architecture, shape and target gets a folder ``cache_root()/tvm/<key>/`` (the key hashes the
+layer names and shapes, the input shape, the target and TVM's version) holding the MetaSchedule
+database (``database_*.json``, reused and extended by every later tune: schedules depend on the
+shapes, not the weights, so a retrained model keeps its tuning), the tuning history
+(``tuning.json``) and the libraries, one per set of weights and state of the database
+(``lib-<weights>-<records>.so``), so a changed model never reuses a stale library.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Any
 
 from ..core._atomic import atomic_path
 from ..core.errors import ParameterError
-from ._cache import cache_root, model_key
+from ._cache import cache_root, model_key, structure_key
 from ._tvm_env import cross_compiler, import_tvm, is_host_target, target_text
 
 __all__ = ["to_relax", "fuse_for_tuning", "workspace", "is_tuned", "build_library", "load_library", "tuning_history"]
@@ -54,9 +56,9 @@ def fuse_for_tuning(mod: Any, target: Any) -> Any:
 
 
 def workspace(model: Any, shape: tuple[int, int, int], target: Any, create: bool = True) -> Path:
-    """The cache folder of this model, input shape and target (created unless ``create=False``)."""
+    """The cache folder of this architecture, input shape and target (created unless ``create=False``)."""
     tvm = import_tvm()
-    key = model_key(model, tuple(int(s) for s in shape), target_text(target), tvm.__version__)
+    key = structure_key(model, tuple(int(s) for s in shape), target_text(target), tvm.__version__)
     path = cache_root() / "tvm" / f"{type(model).__name__.lower()}-{key}"
     if create:
         path.mkdir(parents=True, exist_ok=True)
@@ -94,7 +96,7 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
 
     work = workspace(model, shape, target)
     digest = _records_digest(work)
-    lib = work / f"lib-{digest}.so"
+    lib = work / f"lib-{model_key(model)[:12]}-{digest}.so"
     if not lib.is_file():
         mod = to_relax(model, shape)
         if digest == "untuned":
@@ -111,7 +113,7 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
     meta = {"shape": list(shape), "target": target_text(target), "runs_here": is_host_target(target),
             "tvm": tvm.__version__, "trials": tuning_history(work)["trials"], "database": digest,
             "contract": contract}
-    (work / f"lib-{digest}.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
+    lib.with_suffix(".json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
     if out is None:
         return lib
     out = Path(out)
