@@ -200,3 +200,15 @@ def test_a_metaschedule_tune_through_a_real_rpc_tracker_and_the_tuned_module_run
     assert measure_remote(lib, shape, rpc_device, repeats=3) > 0  # … and on the device
     with pytest.raises(RemoteError, match="no device is registered with key 'nano'"):
         tune(model, shape, target, 2, tracker=Tracker("127.0.0.1", rpc_device.port, "nano"))
+
+
+def test_auto_races_tvm_once_the_model_was_tuned_for_this_shape(monkeypatch):
+    model = _tiny()
+    auto = make_backend("auto", model, candidates=("torch",))
+    auto.warmup((1, 32, 3))
+    assert set(auto.report["ms"]) == {"torch"}  # not tuned: an untuned TVM build is not worth racing
+    monkeypatch.setattr(tvm_compile, "is_tuned", lambda model, shape, target: True)
+    tuned = make_backend("auto", model, candidates=("torch",))
+    tuned.warmup((1, 32, 3))  # a new cache key: raced again, tvm included and parity-checked
+    assert set(tuned.report["ms"]) == {"torch", "tvm"}
+    assert tuned.report["parity"]["tvm"]["labels_identical"]

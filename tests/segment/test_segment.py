@@ -237,3 +237,14 @@ def test_streaming_a_laserscan_bag_labels_it_frame_by_frame(tmp_path, survey, se
     assert np.array_equal(a.fields["frame"], b.fields["frame"])
     assert np.mean(a.fields["label"] == b.fields["label"]) > 0.99  # same frames (the bag stores float32 ranges)
 
+
+
+def test_the_tvm_backend_segments_a_survey_like_eager(tmp_path, survey, seg, monkeypatch):
+    pytest.importorskip("tvm", reason="the tvm extra is installed by the test set-up (pip install -e '.[test]')")
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path / "cache"))
+    path, _ = survey
+    eager = segment_file(path, tmp_path / "eager.las", seg=seg)
+    tvm = segment_file(path, tmp_path / "tvm.las", seg=Segmenter(model="robotnet-catenary", batch_size=32, backend="tvm"))
+    a, b = io.read(tmp_path / "eager.las").fields["label"], io.read(tmp_path / "tvm.las").fields["label"]
+    assert tvm["backend"] == "tvm" and (a == b).mean() >= 0.999
+    assert abs(tvm["accuracy"]["miou"] - eager["accuracy"]["miou"]) <= 0.002
