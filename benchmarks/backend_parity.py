@@ -1,11 +1,14 @@
 """Backend parity on a held-out simulated scene: labels and accuracy of every backend vs eager.
 
-    python benchmarks/backend_parity.py [--km 1] [--seed 3100] [--backends torch-compile,onnxruntime,openvino,openvino-bf16]
+    python benchmarks/backend_parity.py [--km 1] [--seed 3100] [--batch-size 8]
+        [--backends torch-compile,onnxruntime,openvino,openvino-bf16,tvm]
 
 Simulates a test-split catenary survey with a seed the shipped model never saw (cached under
 --work), segments it with the shipped ``robotnet-catenary`` on eager PyTorch and on each backend,
 and prints the share of identical labels, the largest |Δ log-probability| over all points, and
-the mIoU / overall accuracy against the simulator's truth with their change from eager.
+the mIoU / overall accuracy against the simulator's truth with their change from eager. ``tvm``
+runs the library tuned for --batch-size × 512 points (`lidarinspect compile --trials N`), else
+TVM's slow untuned build.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--km", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=3100)
-    p.add_argument("--backends", default="torch-compile,onnxruntime,openvino,openvino-bf16")
+    p.add_argument("--backends", default="torch-compile,onnxruntime,openvino,openvino-bf16,tvm")
+    p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--work", type=Path, default=Path("runs/backend_parity"))
     args = p.parse_args()
 
@@ -38,7 +42,7 @@ def main() -> None:
     truth = cloud.fields["label"].astype(np.int64)
 
     def run(backend: str) -> tuple[np.ndarray, np.ndarray, dict, float]:
-        seg = Segmenter(model="robotnet-catenary", backend=backend)
+        seg = Segmenter(model="robotnet-catenary", backend=backend, batch_size=args.batch_size)
         seg.load("catenary")
         t0 = time.perf_counter()
         pred = seg.predict(cloud)

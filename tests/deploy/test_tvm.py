@@ -34,7 +34,7 @@ class TinyKnn(torch.nn.Module):
         xyz = x[..., :3]
         near = gather(xyz, knn(xyz, xyz, 4)) - xyz.unsqueeze(2)
         h = torch.relu(self.a(torch.cat([near, xyz.unsqueeze(2).expand_as(near)], -1))).max(2).values
-        return torch.log_softmax(self.b(h), -1)
+        return torch.log_softmax(self.b(h - 0.5 * torch.amax(h, 1, keepdim=True)), -1)
 
 
 def _tiny() -> torch.nn.Module:
@@ -79,6 +79,16 @@ def test_tvm_backend_matches_eager_robotnet_and_pads_or_slices_batches():
         assert np.abs(out - ref).max() <= 1e-4
         assert np.array_equal(out.argmax(-1), ref.argmax(-1))
     assert be.name == "tvm" and be.library.suffix == ".so"
+
+
+def test_robotnet_compiles_without_its_knn_and_max_pools_are_reductions():
+    torch.manual_seed(0)
+    model = create_model("robotnet", num_classes=8, in_channels=3).eval()
+    text = tvm_compile.to_relax(model, (1, 40, 3)).script()
+    assert "topk" not in text  # neither the kNN (given as an input) nor x.max(dim) (a reduction)
+    assert "argmax" in text and "R.max(" in text
+    tiny = tvm_compile.to_relax(_tiny(), (1, 40, 3)).script()  # no neighbours() method: its kNN is compiled
+    assert "topk" in tiny
 
 
 def test_the_library_cache_is_reused_and_invalidated_when_the_model_changes():

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..core.errors import ParameterError
 from ._tvm_env import import_tvm, is_host_target, parse_target, target_text
+from ._tvm_graph import takes_neighbours
 
 __all__ = ["TvmBackend"]
 
@@ -41,6 +42,7 @@ class TvmBackend:
             raise ParameterError(f"the tvm backend runs libraries built for this machine, not for "
                                  f"{target_text(self.target)}; use `lidarinspect compile` to build for a robot")
         self.model, self.threads = model.eval(), threads
+        self._neighbours = takes_neighbours(self.model)
         self._vm: Any = None
         self._shape: tuple[int, int, int] | None = None
         self.library: Any = None
@@ -58,7 +60,14 @@ class TvmBackend:
         self._shape = shape
 
     def _run(self, batch: np.ndarray) -> np.ndarray:
-        out = self._vm["main"](self._tvm.runtime.tensor(batch))
+        args = [self._tvm.runtime.tensor(batch)]
+        if self._neighbours:  # the kNN runs in PyTorch, the network in TVM (see _tvm_graph)
+            import torch
+
+            with torch.inference_mode():
+                idx = self.model.neighbours(torch.from_numpy(batch[..., :3]).contiguous())
+            args.append(self._tvm.runtime.tensor(np.ascontiguousarray(idx.numpy())))
+        out = self._vm["main"](*args)
         if not hasattr(out, "numpy"):  # the Relax frontend may return a one-element tuple
             out = out[0]
         return out.numpy()

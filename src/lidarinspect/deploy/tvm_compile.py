@@ -23,12 +23,15 @@ from ..core._atomic import atomic_path
 from ..core.errors import ParameterError
 from ._cache import cache_root, model_key, structure_key
 from ._tvm_env import cross_compiler, import_tvm, is_host_target, target_text
+from ._tvm_graph import CONVERTERS, GRAPH_VERSION, export_module, takes_neighbours
 
 __all__ = ["to_relax", "fuse_for_tuning", "workspace", "is_tuned", "build_library", "load_library", "tuning_history"]
 
 
 def to_relax(model: Any, shape: tuple[int, int, int]) -> Any:
-    """The model as a Relax ``IRModule`` with its weights bound, traced by ``torch.export`` at ``shape``."""
+    """The model as a Relax ``IRModule`` with its weights bound, traced by ``torch.export`` at ``shape``
+    (without its kNN when it allows, see :mod:`._tvm_graph`: then ``main`` takes the points and the
+    (B, N, k) int64 neighbour index)."""
     import torch
 
     import_tvm()
@@ -37,9 +40,12 @@ def to_relax(model: Any, shape: tuple[int, int, int]) -> Any:
     if len(shape) != 3 or min(shape) < 1:
         raise ParameterError(f"a TVM build needs an input shape (B, N, C) of positive sizes, got {shape}")
     example = torch.rand(*shape, generator=torch.Generator().manual_seed(0))
+    args: tuple[Any, ...] = (example,)
     with torch.no_grad():
-        exported = torch.export.export(model.eval(), (example,))
-    return from_exported_program(exported, keep_params_as_input=False)
+        if takes_neighbours(model):
+            args = (example, model.eval().neighbours(example[..., :3].contiguous()))
+        exported = torch.export.export(export_module(model.eval()), args)
+    return from_exported_program(exported, keep_params_as_input=False, custom_convert_map=CONVERTERS)
 
 
 def fuse_for_tuning(mod: Any, target: Any) -> Any:
@@ -58,7 +64,7 @@ def fuse_for_tuning(mod: Any, target: Any) -> Any:
 def workspace(model: Any, shape: tuple[int, int, int], target: Any, create: bool = True) -> Path:
     """The cache folder of this architecture, input shape and target (created unless ``create=False``)."""
     tvm = import_tvm()
-    key = structure_key(model, tuple(int(s) for s in shape), target_text(target), tvm.__version__)
+    key = structure_key(model, tuple(int(s) for s in shape), target_text(target), tvm.__version__, GRAPH_VERSION)
     path = cache_root() / "tvm" / f"{type(model).__name__.lower()}-{key}"
     if create:
         path.mkdir(parents=True, exist_ok=True)

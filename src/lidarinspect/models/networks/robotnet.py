@@ -151,8 +151,12 @@ class RobotNet(nn.Module):
         return idx
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
+        return self.forward_with_neighbours(points, self.neighbours(points[..., :3].contiguous()))
+
+    def forward_with_neighbours(self, points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The network given the kNN index ``idx`` (B, N, k) of :meth:`neighbours` (compilers
+        that run the neighbour search elsewhere use this)."""
         xyz = points[..., :3].contiguous()
-        idx = self.neighbours(xyz)
         a1 = self.attention1(self.block1(points, xyz, idx), idx)  # (B, N, 64)
         a2 = self.attention2(self.block2(a1, xyz, idx), idx)
         a3 = self.attention3(self.block3(a2, xyz, idx), idx)
