@@ -208,6 +208,10 @@ def test_a_metaschedule_tune_through_a_real_rpc_tracker_and_the_tuned_module_run
     out = make_backend("tvm", model)(x)  # the tuned module runs here …
     assert np.abs(out - TorchBackend(model)(x)).max() <= 1e-4
     assert measure_remote(lib, shape, rpc_device, repeats=3) > 0  # … and on the device
+    torch.manual_seed(0)
+    robotnet = create_model("robotnet", num_classes=8, in_channels=3).eval()
+    two_inputs = tvm_compile.build_library(robotnet, (1, 32, 3), target)  # points and its kNN index
+    assert measure_remote(two_inputs, (1, 32, 3), rpc_device, model=robotnet, repeats=3) > 0
     with pytest.raises(RemoteError, match="no device is registered with key 'nano'"):
         tune(model, shape, target, 2, tracker=Tracker("127.0.0.1", rpc_device.port, "nano"))
 

@@ -62,8 +62,9 @@ def compile_model(
     console.print(f"library {lib} ({lib.stat().st_size / 1e6:.2f} MB, {history['trials']} trials) "
                   f"built in {time.perf_counter() - t0:.1f} s")
     if tracker is not None:
-        ms = measure_remote(lib, shape, tracker)
-        console.print(f"on the device {tracker.key!r}: {ms:.2f} ms per forward (median of 10)")
+        ms = measure_remote(lib, shape, tracker, model=net)
+        console.print(f"on the device {tracker.key!r}: {ms:.2f} ms per forward (median of 10; "
+                      "RobotNet's kNN index, an input of the library, is not included)")
     elif is_host_target(tvm_target):
         _compare_here(net, shape, tvm_target, console)
 

@@ -104,6 +104,7 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
     digest = _records_digest(work)
     lib = work / f"lib-{model_key(model)[:12]}-{digest}.so"
     if not lib.is_file():
+        fcompile = cross_compiler(target)  # a missing cross-compiler fails before minutes of work
         mod = to_relax(model, shape)
         if digest == "untuned":
             executable = tvm.compile(mod, target=target)
@@ -111,12 +112,14 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
             database = ms.database.JSONDatabase(path_workload=str(work / "database_workload.json"),
                                                 path_tuning_record=str(work / "database_tuning_record.json"))
             executable = ms.relax_integration.compile_relax(database, mod, target, params=None)
-        fcompile = cross_compiler(target)
         with tempfile.TemporaryDirectory(dir=work) as scratch, atomic_path(lib) as tmp:
             so = Path(scratch) / "lib.so"  # export_library picks the linker by the suffix
             executable.export_library(str(so), **({"fcompile": fcompile} if fcompile else {}))
             so.replace(tmp)
-    meta = {"shape": list(shape), "target": target_text(target), "runs_here": is_host_target(target),
+    inputs = ["points (B, N, C) float32"]
+    if takes_neighbours(model):
+        inputs.append(f"idx (B, N, {model.k}) int64: the model's kNN index, nearest first (RobotNet.neighbours)")
+    meta = {"shape": list(shape), "inputs": inputs, "target": target_text(target), "runs_here": is_host_target(target),
             "tvm": tvm.__version__, "trials": tuning_history(work)["trials"], "database": digest,
             "contract": contract}
     lib.with_suffix(".json").write_text(json.dumps(meta, indent=2), encoding="utf-8")

@@ -27,6 +27,7 @@ import numpy as np
 from ..core._atomic import atomic_path
 from ..core.errors import LidarInspectError, ParameterError
 from ._tvm_env import FAST_BUILD, import_tvm, register_fast_build, target_text
+from ._tvm_graph import takes_neighbours
 from .tvm_compile import fuse_for_tuning, to_relax, tuning_history, workspace
 
 __all__ = ["Tracker", "TuneResult", "parse_tracker", "tune", "measure_remote", "RemoteError"]
@@ -123,8 +124,11 @@ def tune(model: Any, shape: tuple[int, int, int], target: Any, trials: int, *, t
     return TuneResult(work, len(tasks), trials, history["trials"], seconds)
 
 
-def measure_remote(library: Path, shape: tuple[int, int, int], tracker: Tracker, repeats: int = 10) -> float:
-    """Median milliseconds of one forward of ``library`` on the device behind ``tracker``."""
+def measure_remote(library: Path, shape: tuple[int, int, int], tracker: Tracker, model: Any = None,
+                   repeats: int = 10) -> float:
+    """Median milliseconds of one forward of ``library`` on the device behind ``tracker``. For a
+    library that takes the kNN index (``model`` given, see ``_tvm_graph``) the index is computed
+    here and sent along; its time is not included."""
     tvm = import_tvm()
     from tvm import relax, rpc
 
@@ -134,7 +138,14 @@ def measure_remote(library: Path, shape: tuple[int, int, int], tracker: Tracker,
         raise RemoteError(f"cannot get the device {tracker.key!r} from {tracker.host}:{tracker.port}: {exc}") from None
     remote.upload(str(library))
     vm = relax.VirtualMachine(remote.load_module(Path(library).name), remote.cpu())
-    x = tvm.runtime.tensor(np.random.default_rng(0).random(shape).astype(np.float32), device=remote.cpu())
-    vm.set_input("main", x)
+    points = (np.random.default_rng(0).random(shape) * 3).astype(np.float32)
+    args = [tvm.runtime.tensor(points, device=remote.cpu())]
+    if model is not None and takes_neighbours(model):
+        import torch
+
+        with torch.inference_mode():
+            idx = model.neighbours(torch.from_numpy(points[..., :3]).contiguous()).numpy()
+        args.append(tvm.runtime.tensor(np.ascontiguousarray(idx), device=remote.cpu()))
+    vm.set_input("main", *args)
     timer = vm.time_evaluator("invoke_stateful", remote.cpu(), number=1, repeat=repeats)
     return 1000.0 * statistics.median(timer("main").results)
