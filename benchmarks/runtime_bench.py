@@ -82,10 +82,11 @@ def main() -> None:
             err = float(np.abs(out - ref).max())
             p999 = float(np.quantile(np.abs(out - ref), 0.999))
             agree = float((out.argmax(-1) == ref.argmax(-1)).mean())
+            dprob = float(np.abs(np.exp(out) - np.exp(ref)).max())  # rounding at log p ≈ −50 is not an error
             exact = p999 <= 1e-4 and agree == 1.0  # parity kept: may count as "the best backend"
             rows.append((f"robotnet [{name}]", b, ms, base_ms / ms, err, agree, exact))
             print(f"robotnet [{name:<11}] batch {b:>2} x {args.points} points: {ms:9.2f} ms  "
-                  f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e} (99.9 % {p999:.1e})  "
+                  f"x{base_ms / ms:5.2f} vs eager  max|dlogp| {err:.1e} (99.9 % {p999:.1e}, max|dp| {dprob:.1e})  "
                   f"labels identical {100 * agree:6.2f} %",
                   flush=True)
         if not args.skip_baselines:

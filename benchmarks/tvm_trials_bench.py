@@ -8,6 +8,8 @@ the same MetaSchedule database, as `lidarinspect compile --trials` does), and af
 builds the library and times it against eager PyTorch side by side in this process (median of
 --repeats forwards each, interleaved). Stops starting rounds after --max-minutes and says where.
 Rows are appended to --json as they come, so a cut-off run keeps what it measured.
+``--remeasure`` tunes nothing: it times again every library the workspace kept (one per
+database state, each with its trial count), e.g. on an idle machine after a tune that shared it.
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--target", default="llvm -mcpu=native")
     p.add_argument("--fresh", action="store_true", help="start from an empty tuning database")
+    p.add_argument("--remeasure", action="store_true", help="time the kept libraries again, tune nothing")
     p.add_argument("--json", default="benchmarks/out/tvm_trials.json")
     p.add_argument("--plot", default="docs/tvm_trials.png")
     args = p.parse_args()
@@ -96,7 +99,19 @@ def main() -> None:
     rows: list[dict] = []
     start = time.perf_counter()
     print(f"{args.model} {shape} on {target_text(target)}; workspace {work}", flush=True)
-    print(f"{'trials':>7} {'tune s':>8} {'TVM ms':>9} {'eager ms':>9} {'speed-up':>9} {'max|Δlogp|':>11} {'labels':>8}")
+    print(f"{'trials':>7} {'tune s':>8} {'TVM ms':>9} {'eager ms':>9} {'speed-up':>9} {'max|Δlogp|':>11} {'max|Δp|':>9} "
+          f"{'labels':>8}")
+    if args.remeasure:
+        from lidarinspect.deploy.tvm_compile import load_library
+
+        kept = sorted((json.loads(m.read_text())["trials"], m.with_suffix(".so")) for m in work.glob("lib-*.json")
+                      if m.with_suffix(".so").is_file() and json.loads(m.read_text())["target"] == target_text(target))
+        budgets = []
+        for trials, lib in kept:
+            tvm = TvmBackend(net, target=target)
+            tvm._vm, tvm._shape, tvm.library = load_library(lib), shape, lib  # that library, not the newest
+            rows.append(_row(trials, 0.0, tvm, eager, x, ref, args.repeats))
+        _report(rows, args, shape, target, out_json)
     for budget in budgets:
         done = tuning_history(work)["trials"]
         tune_s = 0.0
@@ -109,19 +124,29 @@ def main() -> None:
             continue
         tvm = TvmBackend(net, target=target)
         tvm.warmup(shape)
-        ms = _interleaved({"tvm": tvm, "eager": eager}, x, args.repeats)
-        out = tvm(x)
-        row = {"trials": tuning_history(work)["trials"], "tune_s": round(tune_s, 1), "tvm_ms": ms["tvm"],
-               "eager_ms": ms["eager"], "speedup": ms["eager"] / ms["tvm"],
-               "max_abs_logp": float(np.abs(out - ref).max()),
-               "labels_identical": float((out.argmax(-1) == ref.argmax(-1)).mean())}
-        rows.append(row)
-        print(f"{row['trials']:>7} {tune_s:>8.0f} {ms['tvm']:>9.2f} {ms['eager']:>9.2f} {row['speedup']:>8.2f}× "
-              f"{row['max_abs_logp']:>11.1e} {100 * row['labels_identical']:>7.2f}%", flush=True)
-        out_json.write_text(json.dumps({"model": args.model, "shape": list(shape), "target": target_text(target),
-                                        "rows": rows}, indent=2), encoding="utf-8")
-        _plot(rows, Path(args.plot), f"{args.model}, {shape[0]}×{shape[1]} points, {target_text(target)} (2-core CPU)")
+        rows.append(_row(tuning_history(work)["trials"], tune_s, tvm, eager, x, ref, args.repeats))
+        _report(rows, args, shape, target, out_json)
     print(f"total {(time.perf_counter() - start) / 60:.1f} min; table {out_json}, plot {args.plot}")
+
+
+def _row(trials: int, tune_s: float, tvm, eager, x: np.ndarray, ref: np.ndarray, repeats: int) -> dict:
+    ms = _interleaved({"tvm": tvm, "eager": eager}, x, repeats)
+    out = tvm(x)
+    row = {"trials": trials, "tune_s": round(tune_s, 1), "tvm_ms": ms["tvm"], "eager_ms": ms["eager"],
+           "speedup": ms["eager"] / ms["tvm"], "max_abs_logp": float(np.abs(out - ref).max()),
+           "max_abs_p": float(np.abs(np.exp(out) - np.exp(ref)).max()),
+           "labels_identical": float((out.argmax(-1) == ref.argmax(-1)).mean())}
+    print(f"{trials:>7} {tune_s:>8.0f} {ms['tvm']:>9.2f} {ms['eager']:>9.2f} {row['speedup']:>8.2f}× "
+          f"{row['max_abs_logp']:>11.1e} {row['max_abs_p']:>9.1e} {100 * row['labels_identical']:>7.2f}%", flush=True)
+    return row
+
+
+def _report(rows: list[dict], args, shape, target, out_json: Path) -> None:
+    from lidarinspect.deploy._tvm_env import target_text
+
+    out_json.write_text(json.dumps({"model": args.model, "shape": list(shape), "target": target_text(target),
+                                    "rows": rows}, indent=2), encoding="utf-8")
+    _plot(rows, Path(args.plot), f"{args.model}, {shape[0]}×{shape[1]} points, {target_text(target)} (2-core CPU)")
 
 
 if __name__ == "__main__":
