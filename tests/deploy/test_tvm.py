@@ -91,6 +91,21 @@ def test_robotnet_compiles_without_its_knn_and_max_pools_are_reductions():
     assert "topk" in tiny
 
 
+@pytest.mark.parametrize("n", [200, 9])
+def test_host_neighbours_are_the_models_knn(n):
+    from lidarinspect.deploy._tvm_graph import host_neighbours
+
+    torch.manual_seed(0)
+    model = create_model("robotnet", num_classes=8, in_channels=3).eval()
+    x = _batch((2, n, 3), seed=n)
+    ours = host_neighbours(x, model.k)
+    ref = model.neighbours(torch.from_numpy(x)).numpy()
+    assert ours.shape == ref.shape == (2, n, 16) and ours.dtype == np.int64
+    assert (ours[..., 0] == np.arange(n)).all()  # the point itself first
+    same_sets = np.mean([set(a) == set(b) for a, b in zip(ours.reshape(-1, 16), ref.reshape(-1, 16))])
+    assert same_sets == 1.0 and (ours == ref).all(-1).mean() >= 0.99  # order may differ only in near-ties
+
+
 def test_the_library_cache_is_reused_and_invalidated_when_the_model_changes():
     model = _tiny()
     target = _tvm_env.parse_target("native")

@@ -4,17 +4,20 @@
   max reduction plus an argmax (RobotNet's attention and global feature pool with it 7 times).
   ``amax`` (not supported by the importer) becomes the same reduction.
 * A model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx)`` (RobotNet) is
-  compiled *without* its kNN: the graph takes the (B, N, k) neighbour index as a second input, and
-  the backend computes it with the model's own PyTorch kNN. TVM's ``topk`` sorts every row of the
-  N × N distance matrix (5.4 ms of a 1 × 1000 forward, more than PyTorch's whole kNN), and the
-  neighbours are then exactly eager's, so a near-tie cannot pick another neighbour.
+  compiled *without* its kNN: the graph takes the (B, N, k) neighbour index as a second input,
+  which the backend computes with a KD-tree (:func:`host_neighbours`). TVM's ``topk`` sorts every
+  row of the N × N distance matrix (5.4 ms of a 1 × 1000 forward), PyTorch's dense kNN takes 6 ms
+  and its threads fight TVM's pool; SciPy's tree takes 1.5 ms. The KD-tree's distances are exact
+  where the dense form rounds, so in a near-tie it may order two neighbours differently (seen in
+  0.1 % of the points: same neighbour sets, two equidistant ones swapped); ``--backend auto``'s
+  parity check decides whether that is acceptable.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["GRAPH_VERSION", "takes_neighbours", "export_module", "CONVERTERS"]
+__all__ = ["GRAPH_VERSION", "takes_neighbours", "export_module", "host_neighbours", "CONVERTERS"]
 
 #: changes whenever the traced graph changes (part of every TVM cache key)
 GRAPH_VERSION = "given-neighbours+max-reduce/1"
@@ -41,6 +44,27 @@ def export_module(model: Any) -> Any:
             return self.net.forward_with_neighbours(points, idx)
 
     return GivenNeighbours().eval()
+
+
+def host_neighbours(batch: Any, k: int, workers: int = -1) -> Any:
+    """The (B, N, k) int64 kNN index of every point among its sample's points, nearest first,
+    the point itself included (as ``RobotNet.neighbours``; padded with the farthest when N < k).
+
+    Shapes: batch (B, N, C) float32 numpy, xyz first → (B, N, k) int64.
+    """
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    b, n = batch.shape[:2]
+    kk = min(k, n)
+    out = np.empty((b, n, k), dtype=np.int64)
+    for i in range(b):
+        xyz = np.ascontiguousarray(batch[i, :, :3], dtype=np.float64)
+        _, idx = cKDTree(xyz).query(xyz, kk, workers=workers)
+        idx = idx.reshape(n, kk)
+        out[i, :, :kk] = idx
+        out[i, :, kk:] = idx[:, -1:]
+    return out
 
 
 def _max_dim(node: Any, importer: Any) -> Any:

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..core.errors import ParameterError
 from ._tvm_env import import_tvm, is_host_target, parse_target, target_text
-from ._tvm_graph import takes_neighbours
+from ._tvm_graph import host_neighbours, takes_neighbours
 
 __all__ = ["TvmBackend"]
 
@@ -61,12 +61,9 @@ class TvmBackend:
 
     def _run(self, batch: np.ndarray) -> np.ndarray:
         args = [self._tvm.runtime.tensor(batch)]
-        if self._neighbours:  # the kNN runs in PyTorch, the network in TVM (see _tvm_graph)
-            import torch
-
-            with torch.inference_mode():
-                idx = self.model.neighbours(torch.from_numpy(batch[..., :3]).contiguous())
-            args.append(self._tvm.runtime.tensor(np.ascontiguousarray(idx.numpy())))
+        if self._neighbours:  # the kNN runs in a KD-tree, the network in TVM (see _tvm_graph)
+            idx = host_neighbours(batch, self.model.k, workers=self.threads or -1)
+            args.append(self._tvm.runtime.tensor(idx))
         out = self._vm["main"](*args)
         if not hasattr(out, "numpy"):  # the Relax frontend may return a one-element tuple
             out = out[0]

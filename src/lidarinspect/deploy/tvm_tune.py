@@ -27,7 +27,7 @@ import numpy as np
 from ..core._atomic import atomic_path
 from ..core.errors import LidarInspectError, ParameterError
 from ._tvm_env import FAST_BUILD, import_tvm, register_fast_build, target_text
-from ._tvm_graph import takes_neighbours
+from ._tvm_graph import host_neighbours, takes_neighbours
 from .tvm_compile import fuse_for_tuning, to_relax, tuning_history, workspace
 
 __all__ = ["Tracker", "TuneResult", "parse_tracker", "tune", "measure_remote", "RemoteError"]
@@ -141,11 +141,7 @@ def measure_remote(library: Path, shape: tuple[int, int, int], tracker: Tracker,
     points = (np.random.default_rng(0).random(shape) * 3).astype(np.float32)
     args = [tvm.runtime.tensor(points, device=remote.cpu())]
     if model is not None and takes_neighbours(model):
-        import torch
-
-        with torch.inference_mode():
-            idx = model.neighbours(torch.from_numpy(points[..., :3]).contiguous()).numpy()
-        args.append(tvm.runtime.tensor(np.ascontiguousarray(idx), device=remote.cpu()))
+        args.append(tvm.runtime.tensor(host_neighbours(points, model.k), device=remote.cpu()))
     vm.set_input("main", *args)
     timer = vm.time_evaluator("invoke_stateful", remote.cpu(), number=1, repeat=repeats)
     return 1000.0 * statistics.median(timer("main").results)
