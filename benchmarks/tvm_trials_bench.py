@@ -6,7 +6,7 @@
 Tunes the model in rounds that reach each cumulative trial budget (each round adds its trials to
 the same MetaSchedule database, as `lidarinspect compile --trials` does), and after each round
 builds the library and times it against eager PyTorch side by side in this process (median of
---repeats forwards each, interleaved). Stops starting rounds after --max-minutes and says where.
+--repeats forwards each, in alternating blocks). Stops starting rounds after --max-minutes and says where.
 Rows are appended to --json as they come, so a cut-off run keeps what it measured.
 ``--remeasure`` tunes nothing: it times again every library the workspace kept (one per
 database state, each with its trial count), e.g. on an idle machine after a tune that shared it.
@@ -24,15 +24,17 @@ from pathlib import Path
 import numpy as np
 
 
-def _interleaved(fns: dict, x: np.ndarray, repeats: int) -> dict[str, float]:
-    for fn in fns.values():
-        fn(x)
+def _interleaved(fns: dict, x: np.ndarray, repeats: int, blocks: int = 3) -> dict[str, float]:
+    """Median ms per forward, the backends taking turns in blocks of forwards (one forward each in
+    turn would time each against the other's thread pool still spinning down on 2 cores)."""
     times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeats):
+    for _ in range(blocks):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn(x)
-            times[name].append(time.perf_counter() - t0)
+            fn(x)  # warm-up after the other backend's block
+            for _ in range(max(1, repeats // blocks)):
+                t0 = time.perf_counter()
+                fn(x)
+                times[name].append(time.perf_counter() - t0)
     return {k: 1000.0 * statistics.median(v) for k, v in times.items()}
 
 
