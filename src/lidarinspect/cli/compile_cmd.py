@@ -91,7 +91,8 @@ def _compare_here(net, shape, target, console) -> None:
             be(x)
             times.append(time.perf_counter() - t0)
         ms[name] = 1000 * statistics.median(times)
-    diff = np.abs(tvm(x) - eager(x))
-    same = float((tvm(x).argmax(-1) == eager(x).argmax(-1)).mean())
+    ours, ref = tvm(x), eager(x)
+    diff = np.abs(ours - ref)
+    same = float((ours.argmax(-1) == ref.argmax(-1)).mean())
     console.print(f"here: tvm {ms['tvm']:.1f} ms, eager {ms['torch']:.1f} ms per forward "
                   f"({ms['torch'] / ms['tvm']:.2f}× eager); max |Δ log-p| {diff.max():.2e}, labels identical {100 * same:.2f} %")
