@@ -102,7 +102,7 @@ def test_host_neighbours_are_the_models_knn(n):
     ref = model.neighbours(torch.from_numpy(x)).numpy()
     assert ours.shape == ref.shape == (2, n, 16) and ours.dtype == np.int64
     assert (ours[..., 0] == np.arange(n)).all()  # the point itself first
-    same_sets = np.mean([set(a) == set(b) for a, b in zip(ours.reshape(-1, 16), ref.reshape(-1, 16))])
+    same_sets = np.mean([set(a) == set(b) for a, b in zip(ours.reshape(-1, 16), ref.reshape(-1, 16), strict=True)])
     assert same_sets == 1.0 and (ours == ref).all(-1).mean() >= 0.99  # order may differ only in near-ties
 
 
