@@ -150,6 +150,14 @@ def test_cross_compiling_for_an_aarch64_robot_writes_an_aarch64_library(tmp_path
         tvm_compile.build_library(_tiny(), (1, 16, 3), target)
 
 
+def test_measurement_inputs_keep_gather_indices_in_bounds():
+    import tvm
+
+    float_arg, index_arg = _tvm_env.local_alloc(tvm.cpu(), [["TENSOR", "float32", [64, 3]], ["TENSOR", "int64", [50]]], 2)[1]
+    assert index_arg.numpy().dtype == np.int64 and not index_arg.numpy().any()  # random int64 would crash a take
+    assert np.unique(float_arg.numpy()).size > 10  # the floats are still random
+
+
 def test_tracker_option_parsing():
     assert parse_tracker("127.0.0.1:9190", "tx2") == Tracker("127.0.0.1", 9190, "tx2")
     with pytest.raises(ParameterError, match="HOST:PORT"):

@@ -14,7 +14,7 @@ from typing import Any
 from ..core.errors import MissingDependency, ParameterError
 
 __all__ = ["NAMED_TARGETS", "import_tvm", "parse_target", "target_text", "is_host_target", "cross_compiler",
-           "register_fast_build", "FAST_BUILD"]
+           "register_fast_build", "FAST_BUILD", "local_alloc", "rpc_alloc"]
 
 #: shorthand names for robot targets (the seed's robot is a Jetson TX2: 4 Cortex-A57 cores + 2 Denver2)
 NAMED_TARGETS: dict[str, dict[str, Any]] = {
@@ -143,3 +143,36 @@ def register_fast_build() -> None:
     import tvm
 
     tvm.register_global_func(FAST_BUILD, _fast_build, override=True)
+
+
+def _in_bounds(random_fill: Any) -> Any:
+    """A fill that writes zeros into integer tensors and random values into the others. The
+    runner's default random int64 values make every gather (``take``) read out of bounds and
+    crash the measurement, so gathers were never tuned; index 0 is always in bounds."""
+    import numpy as np
+
+    def fill(arg: Any) -> None:
+        dtype = str(arg.dtype)
+        if dtype.startswith(("int", "uint")):
+            arg.copyfrom(np.zeros(tuple(int(s) for s in arg.shape), dtype=dtype))
+        else:
+            random_fill(arg)
+
+    return fill
+
+
+def local_alloc(device: Any, args_info: Any, alloc_repeat: int) -> Any:
+    """``LocalRunner(f_alloc_argument=...)``: the default allocation with in-bounds indices."""
+    from tvm.s_tir.meta_schedule.runner.utils import alloc_argument_common
+    from tvm.s_tir.meta_schedule.utils import get_global_func_with_default_on_worker
+
+    fill = get_global_func_with_default_on_worker("tvm.contrib.random.random_fill_for_measure", None)
+    return alloc_argument_common(_in_bounds(fill), device, args_info, alloc_repeat)
+
+
+def rpc_alloc(session: Any, device: Any, args_info: Any, alloc_repeat: int) -> Any:
+    """``RPCRunner(f_alloc_argument=...)``: the same on the remote device."""
+    from tvm.s_tir.meta_schedule.runner.utils import alloc_argument_common
+
+    fill = session.get_function("tvm.contrib.random.random_fill_for_measure")
+    return alloc_argument_common(_in_bounds(fill), device, args_info, alloc_repeat)

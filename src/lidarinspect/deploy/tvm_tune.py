@@ -26,7 +26,14 @@ import numpy as np
 
 from ..core._atomic import atomic_path
 from ..core.errors import LidarInspectError, ParameterError
-from ._tvm_env import FAST_BUILD, import_tvm, register_fast_build, target_text
+from ._tvm_env import (
+    FAST_BUILD,
+    import_tvm,
+    local_alloc,
+    register_fast_build,
+    rpc_alloc,
+    target_text,
+)
 from ._tvm_graph import host_neighbours, takes_neighbours
 from .tvm_compile import fuse_for_tuning, to_relax, tuning_history, workspace
 
@@ -102,11 +109,11 @@ def tune(model: Any, shape: tuple[int, int, int], target: Any, trials: int, *, t
                                       timeout_sec=120.0)
     evaluator = ms.runner.EvaluatorConfig(number=3, repeat=1, min_repeat_ms=50)
     if tracker is None:
-        runner: Any = ms.runner.LocalRunner(evaluator_config=evaluator)
+        runner: Any = ms.runner.LocalRunner(evaluator_config=evaluator, f_alloc_argument=local_alloc)
     else:
         config = ms.runner.RPCConfig(tracker_host=tracker.host, tracker_port=tracker.port,
                                      tracker_key=tracker.key, session_timeout_sec=120)
-        runner = ms.runner.RPCRunner(rpc_config=config, evaluator_config=evaluator)
+        runner = ms.runner.RPCRunner(rpc_config=config, evaluator_config=evaluator, f_alloc_argument=rpc_alloc)
     database = ms.database.JSONDatabase(path_workload=str(work / "database_workload.json"),
                                         path_tuning_record=str(work / "database_tuning_record.json"))
     t0 = time.perf_counter()
