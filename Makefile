@@ -11,7 +11,7 @@ lint: setup
 	.venv/bin/ruff check src tests benchmarks scripts
 
 test: setup lint
-	OMP_NUM_THREADS=1 .venv/bin/python -m pytest -n 2 -q
+	OMP_NUM_THREADS=1 .venv/bin/python -m pytest -n 2 --dist loadgroup -q
 
 bench: setup
 	.venv/bin/python benchmarks/io_bench.py

@@ -18,6 +18,9 @@ from lidarinspect.models import create_model
 from lidarinspect.models.ops import gather, knn
 
 pytest.importorskip("tvm", reason="the tvm extra is installed by the test set-up (pip install -e '.[test]')")
+# every TVM test runs in one pytest-xdist worker (make test uses --dist loadgroup): one run crashed a
+# worker inside TVM while the other worker ran TVM too, and it did not reproduce in serial runs
+pytestmark = pytest.mark.xdist_group("tvm")
 
 from lidarinspect.deploy import _tvm_env, tvm_compile  # noqa: E402
 from lidarinspect.deploy.tvm_tune import RemoteError, Tracker, measure_remote, parse_tracker, tune  # noqa: E402
