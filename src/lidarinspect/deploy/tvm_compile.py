@@ -103,7 +103,8 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
     work = workspace(model, shape, target)
     digest = _records_digest(work)
     lib = work / f"lib-{model_key(model)[:12]}-{digest}.so"
-    if not lib.is_file():
+    built = not lib.is_file()
+    if built:
         fcompile = cross_compiler(target)  # a missing cross-compiler fails before minutes of work
         mod = to_relax(model, shape)
         if digest == "untuned":
@@ -122,7 +123,8 @@ def build_library(model: Any, shape: tuple[int, int, int], target: Any, out: Pat
     meta = {"shape": list(shape), "inputs": inputs, "target": target_text(target), "runs_here": is_host_target(target),
             "tvm": tvm.__version__, "trials": tuning_history(work)["trials"], "database": digest,
             "contract": contract}
-    lib.with_suffix(".json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
+    if built or not lib.with_suffix(".json").is_file():  # not on every open: a backend passes no contract
+        lib.with_suffix(".json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
     if out is None:
         return lib
     out = Path(out)
