@@ -30,6 +30,21 @@ def test_torch_backend_returns_log_probabilities():
         be(np.zeros((64, 3), np.float32))
 
 
+def test_torch_backend_evaluates_repeated_points_once_with_the_same_result():
+    model = _model()
+    rng = np.random.default_rng(3)
+    distinct = rng.random((2, 40, 3)).astype(np.float32) * 3
+    batch = np.concatenate([distinct, distinct[:, :24]], axis=1)  # cover top-up: 24 copies each
+    calls = []
+    model.register_forward_pre_hook(lambda mod, args: calls.append(args[0].shape))
+    fast, slow = TorchBackend(model), TorchBackend(model, distinct=False)
+    a = fast(batch)
+    assert calls == []  # forward() was not called: the 80 distinct points ran, not 128 slots
+    b = slow(batch)
+    assert calls == [(2, 64, 3)]
+    assert np.allclose(a, b, atol=1e-4) and np.array_equal(a.argmax(-1), b.argmax(-1))
+
+
 def test_unknown_backend_lists_the_known_ones():
     with pytest.raises(ParameterError, match="available: " + ", ".join(BACKENDS)):
         make_backend("tensorrt", _model())

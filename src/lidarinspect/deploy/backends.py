@@ -29,13 +29,22 @@ class Backend(Protocol):
 
 
 class TorchBackend:
-    """Eager PyTorch on the CPU (or CUDA), no autograd; ``threads`` sets torch's intra-op threads."""
+    """Eager PyTorch on the CPU (or CUDA), no autograd; ``threads`` sets torch's intra-op threads.
+
+    A sample that repeats points (cover sampling tops short windows up with copies) is evaluated
+    once per distinct point when the model allows it (RobotNet:
+    :func:`lidarinspect.models.segments.forward_distinct`); the output is the same up to float
+    rounding, and the cost falls with the share of copies (``distinct=False``: every slot).
+    """
 
     name = "torch"
 
-    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None) -> None:
+    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None, distinct: bool = True) -> None:
         import torch
 
+        from ..models.segments import forward_distinct
+
+        self._forward_distinct = forward_distinct
         if threads is not None:
             if threads < 1:
                 raise ParameterError(f"threads must be >= 1, got {threads}")
@@ -43,13 +52,15 @@ class TorchBackend:
         self._torch = torch
         self.device = device
         self.model = model.to(device).eval()
+        self.distinct = bool(distinct)
 
     def __call__(self, batch: np.ndarray) -> np.ndarray:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
         if batch.ndim != 3:
             raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
         with self._torch.inference_mode():
-            out = self.model(self._torch.from_numpy(batch).to(self.device))
+            points = self._torch.from_numpy(batch).to(self.device)
+            out = self._forward_distinct(self.model, points) if self.distinct else self.model(points)
         return out.float().cpu().numpy()
 
     def warmup(self, shape: tuple[int, int, int]) -> None:
@@ -80,7 +91,7 @@ class CompiledBackend(TorchBackend):
         if device == "cpu" and _cxx_compiler() is None:
             raise MissingTool("backend 'torch-compile' needs a C++ compiler (TorchInductor builds its kernels "
                                     "with it): install one (apt install g++) or use --backend torch")
-        super().__init__(model, device=device, threads=threads)
+        super().__init__(model, device=device, threads=threads, distinct=False)
         self._compiled = self._torch.compile(self.model, dynamic=False)
         self._batch: int | None = None
 

@@ -132,6 +132,8 @@ def evaluate_model(
     import torch
     from torch.utils.data import DataLoader
 
+    from ..models.segments import forward_distinct
+
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ParameterError(f"evaluate_model: batch_size must be a positive integer, got {batch_size!r}")
     if len(dataset) == 0:
@@ -163,7 +165,7 @@ def evaluate_model(
         with torch.inference_mode():
             for b, batch in enumerate(loader):
                 pts = batch["points"].to(dev, torch.float32)
-                out = model(pts)
+                out = forward_distinct(model, pts)  # a sample's repeated points evaluated once
                 if out.ndim != 3 or out.shape[:2] != pts.shape[:2]:
                     raise ParameterError(
                         f"evaluate_model: the model returned shape {tuple(out.shape)} for input "

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..ops import gather
+from ..segments import Segments
 
 __all__ = ["pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
@@ -101,11 +102,16 @@ class CAttention(nn.Module):
         self.c0 = nn.Conv1d(channels, hidden, 1, bias=False)
         self.c1 = nn.Conv1d(hidden, channels, 1, bias=False)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        avg = x.mean(1, keepdim=True)
-        mx = x.max(1, keepdim=True).values
+    def forward(self, x: torch.Tensor, segments: Segments | None = None) -> torch.Tensor:
+        """``segments``: x is a row of several samples' distinct points (see :mod:`..segments`);
+        each sample is pooled on its own and the weights are spread to its points (1, M, C)."""
+        if segments is None:
+            avg, mx = x.mean(1, keepdim=True), x.max(1, keepdim=True).values
+        else:
+            avg, mx = segments.mean(x), segments.max(x)
         branch = [pointwise(self.c1, F.relu(pointwise(self.c0, p))) for p in (avg, mx)]
-        return torch.sigmoid(branch[0] + branch[1])
+        weights = torch.sigmoid(branch[0] + branch[1])
+        return weights if segments is None else segments.spread(weights)
 
 
 class SAttention(nn.Module):
@@ -137,8 +143,8 @@ class Attention(nn.Module):
         self.c_attention = CAttention(channels)
         self.s_attention = SAttention()
 
-    def forward(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        x = self.c_attention(x) * x
+    def forward(self, x: torch.Tensor, idx: torch.Tensor, segments: Segments | None = None) -> torch.Tensor:
+        x = self.c_attention(x, segments) * x
         return self.s_attention(x, idx) * x
 
 

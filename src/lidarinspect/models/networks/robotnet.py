@@ -102,6 +102,7 @@ from torch import nn
 from ...core.errors import ParameterError
 from ..ops import knn
 from ..registry import register_model
+from ..segments import Segments
 from ._robotnet_parts import Attention, Block, DPModule, pointwise
 
 __all__ = ["RobotNet", "robotnet"]
@@ -114,6 +115,9 @@ class RobotNet(nn.Module):
 
     Shapes: points (B, N, C_in) float32, xyz first → (B, N, num_classes) log-probabilities.
     """
+
+    #: :meth:`forward_with_neighbours` takes ``segments`` (see :mod:`lidarinspect.models.segments`)
+    supports_segments = True
 
     def __init__(self, num_classes: int = 8, in_channels: int = 3, k: int = 16) -> None:
         super().__init__()
@@ -153,16 +157,23 @@ class RobotNet(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         return self.forward_with_neighbours(points, self.neighbours(points[..., :3].contiguous()))
 
-    def forward_with_neighbours(self, points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    def forward_with_neighbours(self, points: torch.Tensor, idx: torch.Tensor,
+                                segments: Segments | None = None) -> torch.Tensor:
         """The network given the kNN index ``idx`` (B, N, k) of :meth:`neighbours` (compilers
-        that run the neighbour search elsewhere use this)."""
+        that run the neighbour search elsewhere use this). With ``segments``, ``points`` (1, M, C)
+        is a row of several samples' distinct points and ``idx`` (1, M, k) indexes that row: the
+        pooling over points then runs per sample, copies counted (:func:`..segments.forward_distinct`)."""
         xyz = points[..., :3].contiguous()
-        a1 = self.attention1(self.block1(points, xyz, idx), idx)  # (B, N, 64)
-        a2 = self.attention2(self.block2(a1, xyz, idx), idx)
-        a3 = self.attention3(self.block3(a2, xyz, idx), idx)
+        a1 = self.attention1(self.block1(points, xyz, idx), idx, segments)  # (B, N, 64)
+        a2 = self.attention2(self.block2(a1, xyz, idx), idx, segments)
+        a3 = self.attention3(self.block3(a2, xyz, idx), idx, segments)
 
         fused = torch.cat([a1, a2, a3], -1)  # (B, N, 192)
-        glob = F.relu(pointwise(self.global_conv, fused)).max(1, keepdim=True).values  # (B, 1, 64)
+        per_point = F.relu(pointwise(self.global_conv, fused))
+        if segments is None:
+            glob = per_point.max(1, keepdim=True).values  # (B, 1, 64)
+        else:
+            glob = segments.spread(segments.max(per_point))  # (1, M, 64): each sample's own
         jump = a1 + a2 + a3  # jump connections: point features of the three blocks (B, N, 64)
         x = torch.cat([glob.expand_as(jump), jump], -1)  # (B, N, 128)
         x = self.dp2(self.dp1(x, idx), idx)

@@ -1,0 +1,107 @@
+"""Samples laid end to end in one row, each point standing for one or more copies of itself.
+
+A batch of B samples of N points, where a sample repeats some of its points (cover sampling tops
+a short window up with copies of its own points), costs B·N point evaluations although only M
+distinct points exist. A network whose only operations across points are gathers through the
+kNN index and pooling over each sample can run on the M distinct points instead: the gathers
+need the index mapped to the distinct points, the pooling needs to know which sample each point
+belongs to and how many copies it stands for. :class:`Segments` carries that, and
+:func:`forward_distinct` drives it; the result equals the padded forward up to float rounding
+(the order of a mean's sum), because identical inputs give identical outputs.
+
+Shapes: M distinct points of S samples; row tensors (1, M, C); ``seg`` (M,) int64 sample of each
+point; ``weight`` (M,) copies per point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["Segments", "distinct_rows", "forward_distinct"]
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Sample membership and multiplicity of the points of one row (see the module docstring)."""
+
+    seg: torch.Tensor  # (M,) int64, non-decreasing: samples lie end to end
+    weight: torch.Tensor  # (M, 1) float32 copies each point stands for
+    total: torch.Tensor  # (S, 1) float32 points per sample, copies counted
+    count: int  # S
+
+    @classmethod
+    def from_arrays(cls, seg: np.ndarray, weight: np.ndarray, count: int, device: Any = "cpu") -> Segments:
+        seg_t = torch.as_tensor(np.ascontiguousarray(seg, dtype=np.int64), device=device)
+        w = torch.as_tensor(np.ascontiguousarray(weight, dtype=np.float32), device=device).reshape(-1, 1)
+        total = torch.zeros(count, 1, device=device).index_add_(0, seg_t, w)
+        return cls(seg_t, w, total, int(count))
+
+    def mean(self, x: torch.Tensor) -> torch.Tensor:
+        """Per-sample mean over its points, copies counted. Shapes: (1, M, C) → (1, S, C)."""
+        rows = x[0]
+        out = torch.zeros(self.count, rows.shape[1], dtype=rows.dtype, device=rows.device)
+        return (out.index_add_(0, self.seg, rows * self.weight) / self.total).unsqueeze(0)
+
+    def max(self, x: torch.Tensor) -> torch.Tensor:
+        """Per-sample maximum over its points. Shapes: (1, M, C) → (1, S, C)."""
+        rows = x[0]
+        out = torch.empty(self.count, rows.shape[1], dtype=rows.dtype, device=rows.device)
+        index = self.seg.unsqueeze(1).expand_as(rows)
+        return out.scatter_reduce_(0, index, rows, "amax", include_self=False).unsqueeze(0)
+
+    def spread(self, per_sample: torch.Tensor) -> torch.Tensor:
+        """Each sample's value at each of its points. Shapes: (1, S, C) → (1, M, C)."""
+        return per_sample[0].index_select(0, self.seg).unsqueeze(0)
+
+
+def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct points of each sample of ``batch`` (B, N, C), as positions in the flattened
+    (B·N) slots: ``first`` (M,) the first slot of each distinct point, samples in order, and
+    ``inverse`` (B·N,) the distinct point of every slot. Points are the same when all their
+    channels are bitwise equal."""
+    b, n, c = batch.shape
+    rows = np.ascontiguousarray(batch).reshape(b, n, c).view(np.dtype((np.void, c * batch.dtype.itemsize)))
+    firsts, inverses, offset = [], [], 0
+    for i in range(b):
+        _, first, inverse = np.unique(rows[i, :, 0], return_index=True, return_inverse=True)
+        firsts.append(first + i * n)
+        inverses.append(inverse.reshape(-1) + offset)
+        offset += len(first)
+    return np.concatenate(firsts), np.concatenate(inverses)
+
+
+def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: Any = None) -> torch.Tensor:
+    """``model(points)`` evaluated once per distinct point of each sample.
+
+    For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
+    (RobotNet) whose batch repeats points; any other model, or a batch without repeats, runs
+    ``model(points)`` as usual. ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k)
+    int64 numpy used instead of ``model.neighbours`` (a KD-tree, say).
+
+    Shapes: points (B, N, C) → (B, N, K) log-probabilities.
+    """
+    if not getattr(model, "supports_segments", False) or points.dim() != 3:
+        return model(points)
+    b, n, c = points.shape
+    host = points.detach().cpu().numpy()
+    first, inverse = distinct_rows(host)
+    if len(first) == b * n:
+        if neighbours is None:
+            return model(points)
+        idx = torch.from_numpy(neighbours(np.ascontiguousarray(host[..., :3]))).to(points.device)
+        return model.forward_with_neighbours(points, idx)
+    if neighbours is None:
+        idx = model.neighbours(points[..., :3].contiguous()).cpu().numpy()
+    else:
+        idx = neighbours(np.ascontiguousarray(host[..., :3]))
+    slots = idx.reshape(b * n, -1) + (np.arange(b, dtype=np.int64) * n).repeat(n)[:, None]  # slot ids
+    row_idx = inverse[slots[first]]  # (M, k): each distinct point's neighbours, as distinct points
+    weight = np.bincount(inverse, minlength=len(first))
+    segments = Segments.from_arrays(first // n, weight, b, device=points.device)
+    flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
+    out = model.forward_with_neighbours(flat, torch.from_numpy(row_idx).to(points.device).unsqueeze(0), segments)
+    return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)

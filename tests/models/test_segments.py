@@ -1,0 +1,85 @@
+"""Evaluating a batch once per distinct point (``models.segments``) equals the padded forward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from lidarinspect.models import create_model
+from lidarinspect.models.segments import Segments, distinct_rows, forward_distinct
+from lidarinspect.preprocess.tiling import cover_chunk
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    return create_model("robotnet", num_classes=8, in_channels=3).eval()
+
+
+def topped_up_batch(sizes: list[int], points: int = 128, seed: int = 0) -> torch.Tensor:
+    """Samples as cover sampling makes them: ``n`` distinct points topped up to ``points`` with copies."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in sizes:
+        cloud = rng.random((n, 3)).astype(np.float32) * [0.5, 3.0, 2.0]
+        out.append(cloud[cover_chunk(n, points, 0, rng)])
+    return torch.from_numpy(np.stack(out).astype(np.float32))
+
+
+def test_distinct_rows_reconstruct_every_slot():
+    batch = topped_up_batch([40, 128, 7]).numpy()
+    first, inverse = distinct_rows(batch)
+    flat = batch.reshape(-1, 3)
+    assert len(first) == 40 + 128 + 7
+    np.testing.assert_array_equal(flat[first][inverse], flat)
+    # samples stay apart and in order: a distinct point never serves another sample's slots
+    assert np.all(np.diff(first // 128) >= 0)
+    np.testing.assert_array_equal(first[inverse] // 128, np.arange(len(flat)) // 128)
+
+
+def test_segment_pooling_counts_copies():
+    x = torch.tensor([[[1.0, -1.0], [3.0, 5.0], [10.0, 0.0]]])
+    seg = Segments.from_arrays(np.array([0, 0, 1]), np.array([3, 1, 2]), 2)
+    torch.testing.assert_close(seg.mean(x), torch.tensor([[[1.5, 0.5], [10.0, 0.0]]]))
+    torch.testing.assert_close(seg.max(x), torch.tensor([[[3.0, 5.0], [10.0, 0.0]]]))
+    torch.testing.assert_close(seg.spread(seg.max(x)), torch.tensor([[[3.0, 5.0], [3.0, 5.0], [10.0, 0.0]]]))
+
+
+@pytest.mark.parametrize("sizes", [[40, 128, 7, 90], [3], [128, 128], [20, 20]])
+def test_forward_distinct_equals_the_padded_forward(net, sizes):
+    batch = topped_up_batch(sizes)
+    with torch.inference_mode():
+        padded = net(batch)
+        distinct = forward_distinct(net, batch)
+    assert distinct.shape == padded.shape
+    torch.testing.assert_close(distinct, padded, atol=1e-4, rtol=1e-5)
+    assert torch.equal(distinct.argmax(-1), padded.argmax(-1))
+
+
+def test_forward_distinct_uses_given_neighbours(net):
+    batch = topped_up_batch([30, 60])
+    calls = []
+
+    def neighbours(xyz: np.ndarray) -> np.ndarray:
+        calls.append(xyz.shape)
+        return net.neighbours(torch.from_numpy(xyz)).numpy()
+
+    with torch.inference_mode():
+        out = forward_distinct(net, batch, neighbours)
+        torch.testing.assert_close(out, net(batch), atol=1e-4, rtol=1e-5)
+    assert calls == [(2, 128, 3)]
+
+
+def test_models_without_segments_run_as_usual():
+    torch.manual_seed(0)
+    pointnet = create_model("pointnet", num_classes=4, in_channels=3).eval()
+    batch = topped_up_batch([30, 60])
+    with torch.inference_mode():
+        assert torch.equal(forward_distinct(pointnet, batch), pointnet(batch))
+
+
+def test_a_batch_without_copies_is_the_plain_forward(net):
+    batch = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(1))
+    with torch.inference_mode():
+        assert torch.equal(forward_distinct(net, batch), net(batch))
