@@ -6,12 +6,15 @@
 
 Cases, each in a fresh child process so its peak RSS is its own:
   catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model, once per
-             --backends entry (the compiled backend's time includes its compilation)
-  building   a simulated building of --rooms rooms, the shipped robotnet-building model
+             --backends entry (the compiled backend's time includes its compilation;
+             'torch-every-slot' is eager PyTorch evaluating the copies a short window is topped up
+             with too, the way segment ran before it evaluated each distinct point once)
+  building   a simulated building of --rooms rooms, the shipped robotnet-building model, once per
+             --backends entry
   laz        a synthetic --laz-points LAZ survey (catenary-like, tiled along z) — skipped if 0
   dask       the catenary case on a 2-worker LocalCluster (same labels as local, checked)
   stream     --stream-frames frames of the catenary survey through `segment --stream` (latency)
-Prints points/s (median of --repeats runs), peak RSS, and the real-time factor against the
+Cases take turns run by run. Prints points/s (median of --repeats runs), peak RSS, and the real-time factor against the
 SICK LMS511 stream (25 Hz x 541 beams = 13,525 points/s).
 """
 
@@ -27,6 +30,8 @@ import time
 from pathlib import Path
 
 SICK_POINTS_PER_S = 25 * 541
+#: a --backends entry for comparison: eager PyTorch evaluating every slot of a sample, copies too
+EVERY_SLOT = "torch-every-slot"
 
 
 def _rss_mb() -> float:
@@ -100,7 +105,10 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
-    seg = Segmenter(threads=None, backend=backend)
+    every_slot = backend == EVERY_SLOT
+    seg = Segmenter(threads=None, backend="torch" if every_slot else backend)
+    if every_slot:  # eager, but every slot of a topped-up sample evaluated (the form before distinct points)
+        seg.load("building" if case == "building" else "catenary")[1].distinct = False
     t0 = time.perf_counter()
     if case == "stream":
         from lidarinspect.segment.stream import frames_file_source, stream_to_file
@@ -144,7 +152,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dask", action="store_true")
     p.add_argument("--stream-frames", type=int, default=1000)
-    p.add_argument("--backends", default="torch", help="comma-separated backends for the catenary case")
+    p.add_argument("--backends", default="torch", help="comma-separated backends for the catenary and building cases")
     p.add_argument("--only", default="", help="comma-separated cases to run (default: all)")
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
     p.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
@@ -155,7 +163,7 @@ def main() -> None:
         return
     paths = _prepare(args)
     cases = [("catenary", paths["catenary"], "local", b) for b in args.backends.split(",")]
-    cases.append(("building", paths["building"], "local", "torch"))
+    cases += [("building", paths["building"], "local", b) for b in args.backends.split(",")]
     if "laz" in paths:
         cases.append(("laz", paths["laz"], "local", "torch"))
     if args.dask:
@@ -163,27 +171,37 @@ def main() -> None:
     cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch"))
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
-    rows = []
-    for case, path, engine, backend in cases:
-        runs = []
-        for r in range(1 if case in ("laz", "stream") else args.repeats):
-            out = args.work / f"out_{case}_{r}.laz"
+    repeats = [1 if c[0] in ("laz", "stream") else args.repeats for c in cases]
+    runs: list[list[dict]] = [[] for _ in cases]
+    for r in range(max(repeats)):  # cases take turns run by run, so a slow spell hits them all alike
+        for i, (case, path, engine, backend) in enumerate(cases):
+            if r >= repeats[i]:
+                continue
+            out = args.work / f"out_{case}_{backend}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
                                   str(out), engine, str(args.stream_frames), backend],
                                  capture_output=True, text=True, check=False)
             if res.returncode:
                 print(res.stderr[-2000:], file=sys.stderr)
                 raise SystemExit(f"case {case} failed")
-            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
-        secs = statistics.median(r["seconds"] for r in runs)
-        pts = runs[0]["points"]
-        rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in runs), runs))
+            runs[i].append(json.loads(res.stdout.strip().splitlines()[-1]))
+    rows = []
+    for (case, _path, engine, backend), done in zip(cases, runs, strict=True):
+        secs = statistics.median(r["seconds"] for r in done)
+        pts = done[0]["points"]
+        rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, backend))
         print(f"{case:<9} {engine:<6} {backend:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
-              f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in runs):7.0f} MB"
-              + (f"  mIoU {100 * runs[0]['miou']:.2f} %" if runs[0].get("miou") is not None else "")
-              + (f"  latency/frame median {runs[0]['latency_ms']['median']} ms p95 {runs[0]['latency_ms']['p95']} ms"
-                 f" max {runs[0]['latency_ms']['max']} ms; {runs[0]['frames_per_second']:.0f} frames/s = real-time"
-                 f" x{runs[0]['frames_per_second'] / 25:.1f} at 25 Hz" if "latency_ms" in runs[0] else ""), flush=True)
+              f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in done):7.0f} MB"
+              + (f"  mIoU {100 * done[0]['miou']:.2f} %" if done[0].get("miou") is not None else "")
+              + (f"  latency/frame median {done[0]['latency_ms']['median']} ms p95 {done[0]['latency_ms']['p95']} ms"
+                 f" max {done[0]['latency_ms']['max']} ms; {done[0]['frames_per_second']:.0f} frames/s = real-time"
+                 f" x{done[0]['frames_per_second'] / 25:.1f} at 25 Hz" if "latency_ms" in done[0] else ""), flush=True)
+    for scene in ("catenary", "building"):
+        same_scene = [r for r in rows if r[0] == scene]
+        for other in same_scene[1:]:
+            same = other[5][0]["labels_sha"] == same_scene[0][5][0]["labels_sha"]
+            print(f"{scene} {other[6]} vs {same_scene[0][6]}: labels identical: {same}; "
+                  f"speed ratio {same_scene[0][3] / other[3]:.2f}")
     local = next((r for r in rows if r[0] == "catenary"), None)
     dask = next((r for r in rows if r[0] == "dask"), None)
     if dask is not None and local is not None:

@@ -79,7 +79,8 @@ def test_models_without_segments_run_as_usual():
         assert torch.equal(forward_distinct(pointnet, batch), pointnet(batch))
 
 
-def test_a_batch_without_copies_is_the_plain_forward(net):
+def test_a_batch_with_few_copies_is_the_plain_forward(net):
     batch = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(1))
+    batch[:, -3:] = batch[:, :3]  # 6 copies in 128 slots: below MIN_COPIES
     with torch.inference_mode():
         assert torch.equal(forward_distinct(net, batch), net(batch))

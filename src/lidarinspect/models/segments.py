@@ -74,12 +74,17 @@ def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(firsts), np.concatenate(inverses)
 
 
+#: the share of a batch's slots that must be copies before the distinct form pays for its
+#: bookkeeping (index maps, per-sample pooling by scatter); below it the padded forward runs
+MIN_COPIES = 0.1
+
+
 def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: Any = None) -> torch.Tensor:
     """``model(points)`` evaluated once per distinct point of each sample.
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
-    (RobotNet) whose batch repeats points; any other model, or a batch without repeats, runs
-    ``model(points)`` as usual. ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k)
+    (RobotNet) whose batch repeats points (at least :data:`MIN_COPIES` of its slots); any other
+    model, or a batch with fewer copies, runs ``model(points)`` as usual. ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k)
     int64 numpy used instead of ``model.neighbours`` (a KD-tree, say).
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
@@ -89,7 +94,7 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: A
     b, n, c = points.shape
     host = points.detach().cpu().numpy()
     first, inverse = distinct_rows(host)
-    if len(first) == b * n:
+    if len(first) > (1.0 - MIN_COPIES) * b * n:
         if neighbours is None:
             return model(points)
         idx = torch.from_numpy(neighbours(np.ascontiguousarray(host[..., :3]))).to(points.device)

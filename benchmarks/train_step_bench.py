@@ -1,0 +1,107 @@
+"""Training and inference step time: every slot of a padded sample vs each distinct point once.
+
+    python benchmarks/train_step_bench.py [--km 0.5] [--batches 12] [--repeats 3] [--threads 2]
+        [--work runs/train_step_bench]
+
+Catenary windows are drawn exactly as ``scripts/train_default_models.sh`` trains
+``robotnet-catenary`` (512 points, adaptive windows of <= 150 frames, batch 16): a window with
+fewer than 512 points is topped up with copies of its own points. The same batches go through
+one optimisation step (forward, NLL loss, backward, Adam) and one inference forward, once with
+``model(points)`` (every slot) and once with ``models.segments.forward_distinct`` (each distinct
+point once), the two taking turns batch by batch in this one process; every figure is the median
+over --repeats passes of the summed time for --batches batches. Also printed: the share of slots
+that are copies, and the largest loss / gradient difference between the two forms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--km", type=float, default=0.5)
+    p.add_argument("--batches", type=int, default=12)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--work", type=Path, default=Path("runs/train_step_bench"))
+    args = p.parse_args()
+
+    import torch
+    import torch.nn.functional as F
+
+    from lidarinspect.cli import main as cli
+    from lidarinspect.data.catenary import CatenaryWindows
+    from lidarinspect.models import create_model
+    from lidarinspect.models.segments import distinct_rows, forward_distinct
+
+    torch.set_num_threads(args.threads)
+    if not (args.work / "manifest.json").is_file():
+        cli(["simulate", "catenary", "--km", str(args.km), "--seed", "1000", "--split", "train", "-o", str(args.work)])
+    ds = CatenaryWindows(args.work, "train", points=512, frames_per_window=150, adaptive=True, recenter="travel")
+    loader = torch.utils.data.DataLoader(ds, batch_size=args.batch_size, shuffle=True,
+                                         generator=torch.Generator().manual_seed(0))
+    batches = []
+    for b in loader:
+        batches.append((b["points"].float(), b["labels"].long()))
+        if len(batches) == args.batches:
+            break
+    slots = sum(x.shape[0] * x.shape[1] for x, _ in batches)
+    distinct = sum(len(distinct_rows(x.numpy())[0]) for x, _ in batches)
+
+    torch.manual_seed(0)
+    model = create_model("robotnet", num_classes=8, in_channels=3)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-6)
+    forms = {"every slot": model, "distinct points": lambda x: forward_distinct(model, x)}
+
+    def step(fwd, x, y) -> float:
+        opt.zero_grad(set_to_none=True)
+        loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
+        loss.backward()
+        opt.step()
+        return float(loss)
+
+    def infer(fwd, x, y) -> float:
+        with torch.inference_mode():
+            fwd(x)
+        return 0.0
+
+    # agreement of the two forms on one batch (before any timing step moves the weights)
+    x, y = batches[0]
+    grads = []
+    for fwd in forms.values():
+        model.zero_grad(set_to_none=True)
+        loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
+        loss.backward()
+        grads.append((float(loss.detach()), [q.grad.clone() for q in model.parameters()]))
+    dloss = abs(grads[0][0] - grads[1][0])
+    dgrad = max(float((a - b).abs().max() / a.abs().max().clamp_min(1e-12)) for a, b in zip(grads[0][1], grads[1][1], strict=True))
+
+    print(f"{len(batches)} batches x {args.batch_size} x 512 points: {slots:,} slots, {distinct:,} distinct points "
+          f"({100 * (1 - distinct / slots):.1f} % of slots are copies); {args.threads} threads, torch {torch.__version__}")
+    print(f"loss |difference| {dloss:.1e}, largest gradient difference (relative to the tensor's max) {dgrad:.1e}")
+    for what, fn in (("train step", step), ("inference", infer)):
+        totals: dict[str, list[float]] = {k: [] for k in forms}
+        for fwd in forms.values():
+            fn(fwd, *batches[0])  # warm-up
+        for _ in range(args.repeats):
+            acc = dict.fromkeys(forms, 0.0)
+            for x, y in batches:
+                for name, fwd in forms.items():
+                    t0 = time.perf_counter()
+                    fn(fwd, x, y)
+                    acc[name] += time.perf_counter() - t0
+            for name in forms:
+                totals[name].append(acc[name])
+        med = {k: statistics.median(v) for k, v in totals.items()}
+        base = med["every slot"]
+        for name, sec in med.items():
+            print(f"{what:10s} [{name:15s}] {1000 * sec / len(batches):8.1f} ms per batch   x {base / sec:.2f}")
+
+
+if __name__ == "__main__":
+    main()
