@@ -63,7 +63,7 @@ def main() -> None:
         loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
         loss.backward()
         opt.step()
-        return float(loss)
+        return float(loss.detach())
 
     def infer(fwd, x, y) -> float:
         with torch.inference_mode():
