@@ -10,8 +10,10 @@ demo: setup
 lint: setup
 	.venv/bin/ruff check src tests benchmarks scripts
 
+# the TVM tests run last, in a pytest process of their own (see tests/deploy/test_tvm.py)
 test: setup lint
-	OMP_NUM_THREADS=1 .venv/bin/python -m pytest -n 2 --dist loadgroup -q
+	OMP_NUM_THREADS=1 .venv/bin/python -m pytest -n 2 -q -m "not tvm"
+	OMP_NUM_THREADS=1 .venv/bin/python -m pytest -p no:xdist -q -m tvm
 
 bench: setup
 	.venv/bin/python benchmarks/io_bench.py

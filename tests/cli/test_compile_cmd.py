@@ -11,7 +11,7 @@ import pytest
 from lidarinspect.cli.main import main
 
 pytest.importorskip("tvm", reason="the tvm extra is installed by the test set-up (pip install -e '.[test]')")
-pytestmark = pytest.mark.xdist_group("tvm")  # all TVM tests in one worker (see tests/deploy/test_tvm.py)
+pytestmark = pytest.mark.tvm  # TVM tests run in their own process (see tests/deploy/test_tvm.py)
 
 
 @pytest.fixture(autouse=True)

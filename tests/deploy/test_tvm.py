@@ -18,9 +18,11 @@ from lidarinspect.models import create_model
 from lidarinspect.models.ops import gather, knn
 
 pytest.importorskip("tvm", reason="the tvm extra is installed by the test set-up (pip install -e '.[test]')")
-# every TVM test runs in one pytest-xdist worker (make test uses --dist loadgroup): one run crashed a
-# worker inside TVM while the other worker ran TVM too, and it did not reproduce in serial runs
-pytestmark = pytest.mark.xdist_group("tvm")
+# every TVM test runs in a pytest process of its own (make test: `-m tvm` after `-m "not tvm"`): two
+# runs lost a pytest-xdist worker to a native crash, once inside TVM and once in a later test of the
+# worker that had run TVM; neither reproduced in serial runs, and TVM (its LLVM, thread pool and
+# signal handlers) no longer shares a process with the rest of the suite
+pytestmark = pytest.mark.tvm
 
 from lidarinspect.deploy import _tvm_env, tvm_compile  # noqa: E402
 from lidarinspect.deploy.tvm_tune import RemoteError, Tracker, measure_remote, parse_tracker, tune  # noqa: E402

@@ -239,7 +239,7 @@ def test_streaming_a_laserscan_bag_labels_it_frame_by_frame(tmp_path, survey, se
 
 
 
-@pytest.mark.xdist_group("tvm")  # all TVM tests in one worker (see tests/deploy/test_tvm.py)
+@pytest.mark.tvm  # TVM tests run in their own process (see tests/deploy/test_tvm.py)
 def test_the_tvm_backend_segments_a_survey_like_eager(tmp_path, survey, seg, monkeypatch):
     pytest.importorskip("tvm", reason="the tvm extra is installed by the test set-up (pip install -e '.[test]')")
     monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path / "cache"))
