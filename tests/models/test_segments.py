@@ -84,3 +84,12 @@ def test_a_batch_with_few_copies_is_the_plain_forward(net):
     batch[:, -3:] = batch[:, :3]  # 6 copies in 128 slots: below MIN_COPIES
     with torch.inference_mode():
         assert torch.equal(forward_distinct(net, batch), net(batch))
+
+
+def test_neighbours_of_a_query_subset_are_the_full_rows(net):
+    xyz = topped_up_batch([90, 128])
+    full = net.neighbours(xyz)
+    some = torch.tensor([0, 5, 17, 89])
+    torch.testing.assert_close(net.neighbours(xyz, xyz[:, some]), full[:, some], rtol=0, atol=0)
+    tiny = topped_up_batch([5], points=9)  # fewer points than k: rows padded alike
+    torch.testing.assert_close(net.neighbours(tiny, tiny[:, :2]), net.neighbours(tiny)[:, :2], rtol=0, atol=0)

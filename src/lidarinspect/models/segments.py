@@ -84,8 +84,10 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: A
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
     (RobotNet) whose batch repeats points (at least :data:`MIN_COPIES` of its slots); any other
-    model, or a batch with fewer copies, runs ``model(points)`` as usual. ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k)
-    int64 numpy used instead of ``model.neighbours`` (a KD-tree, say).
+    model, or a batch with fewer copies, runs ``model(points)`` as usual. The kNN rows are those
+    of ``model.neighbours`` on the padded samples, computed for the distinct points only (a copy's
+    row is its original's); ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k) int64
+    numpy used instead (a KD-tree, say).
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
     """
@@ -99,14 +101,21 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: A
             return model(points)
         idx = torch.from_numpy(neighbours(np.ascontiguousarray(host[..., :3]))).to(points.device)
         return model.forward_with_neighbours(points, idx)
-    if neighbours is None:
-        idx = model.neighbours(points[..., :3].contiguous()).cpu().numpy()
+    sample = first // n
+    if neighbours is None:  # the rows of the distinct points only (a copy's row is its original's)
+        xyz = points[..., :3].contiguous()
+        bounds = np.searchsorted(sample, np.arange(b + 1))
+        rows = []
+        for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            own = torch.from_numpy(first[lo:hi] - i * n).to(points.device)
+            rows.append(model.neighbours(xyz[i:i + 1], xyz[i:i + 1, own])[0])
+        picked = torch.cat(rows).cpu().numpy() + (sample * n)[:, None]  # (M, k) slot ids
     else:
         idx = neighbours(np.ascontiguousarray(host[..., :3]))
-    slots = idx.reshape(b * n, -1) + (np.arange(b, dtype=np.int64) * n).repeat(n)[:, None]  # slot ids
-    row_idx = inverse[slots[first]]  # (M, k): each distinct point's neighbours, as distinct points
+        picked = (idx.reshape(b * n, -1) + (np.arange(b, dtype=np.int64) * n).repeat(n)[:, None])[first]
+    row_idx = inverse[picked]  # (M, k): each distinct point's neighbours, as distinct points
     weight = np.bincount(inverse, minlength=len(first))
-    segments = Segments.from_arrays(first // n, weight, b, device=points.device)
+    segments = Segments.from_arrays(sample, weight, b, device=points.device)
     flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
     out = model.forward_with_neighbours(flat, torch.from_numpy(row_idx).to(points.device).unsqueeze(0), segments)
     return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)

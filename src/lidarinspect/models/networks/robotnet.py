@@ -145,11 +145,13 @@ class RobotNet(nn.Module):
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
 
-    def neighbours(self, xyz: torch.Tensor) -> torch.Tensor:
-        """kNN index (B, N, k), nearest first, the point itself first; padded when N < k."""
+    def neighbours(self, xyz: torch.Tensor, query: torch.Tensor | None = None) -> torch.Tensor:
+        """kNN index (B, N, k), nearest first, the point itself first; padded when N < k.
+        ``query`` (B, Q, 3): only the neighbours (among ``xyz``) of these points of ``xyz``, (B, Q, k);
+        each row is the row :meth:`neighbours` gives that point (tested)."""
         n = xyz.shape[1]
         kk = min(self.k, n)
-        idx = knn(xyz, xyz, kk)
+        idx = knn(xyz if query is None else query, xyz, kk)
         if kk < self.k:
             idx = torch.cat([idx, idx[..., -1:].expand(-1, -1, self.k - kk)], -1)
         return idx
