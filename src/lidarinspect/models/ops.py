@@ -41,6 +41,8 @@ def gather(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     ~5× faster on CPU than ``torch.gather`` with an expanded index, and a plain Gather in ONNX.
     """
     b, m, c = values.shape
+    if b == 1 and not torch.jit.is_tracing():  # one row (a single sample, or models.segments): no offsets
+        return values[0].index_select(0, idx.reshape(-1)).reshape(*idx.shape, c)
     offsets = (torch.arange(b, device=idx.device, dtype=idx.dtype) * m).reshape(b, *([1] * (idx.dim() - 1)))
     rows = values.reshape(b * m, c).index_select(0, (idx + offsets).reshape(-1))
     return rows.reshape(*idx.shape, c)

@@ -33,6 +33,12 @@ def _graph_export() -> bool:
     return torch.compiler.is_exporting()
 
 
+def _plain_eager() -> bool:
+    """Neither traced (the legacy ONNX exporter), exported nor compiled: eager-only kernels
+    (``embedding_bag``) may run; the traced forms keep plain gathers every backend maps well."""
+    return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
+
+
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
     """A kernel-1 convolution applied to channels-last ``x``: (..., C_in) → (..., C_out)."""
     return F.linear(x, conv.weight.reshape(conv.out_channels, -1), conv.bias)
@@ -63,6 +69,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         if _graph_export():  # one gather and one sum: a compact reduction for graph compilers
             out = rows.index_select(0, pick.reshape(-1)).reshape(b, n, kk, c_out).sum(2)
             return out + conv.bias if conv.bias is not None else out
+        if _plain_eager():  # the gather-and-sum in one kernel, no (B·N, C_out) temporary per tap
+            out = F.embedding_bag(pick.reshape(b * n, kk), rows, mode="sum").reshape(b, n, c_out)
+            return out + conv.bias if conv.bias is not None else out
         out = rows.index_select(0, pick[..., 0].reshape(-1))
         for j in range(1, kk):
             out = out + rows.index_select(0, pick[..., j].reshape(-1))
@@ -82,7 +91,7 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         return out + conv.bias if conv.bias is not None else out
     out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
     for j in range(1, kk):
-        out = out + gather(x, idx[..., j]) * conv.weight[:, 0, j]
+        out = out.addcmul_(gather(x, idx[..., j]), conv.weight[:, 0, j])
     return out + conv.bias if conv.bias is not None else out
 
 
