@@ -70,20 +70,32 @@ def main() -> None:
             fwd(x)
         return 0.0
 
-    # agreement of the two forms on one batch (before any timing step moves the weights)
+    # agreement of the two forms on one batch (before any timing step moves the weights), for the
+    # fresh model (zero biases: some ReLU inputs are exactly 0 up to rounding, a tie the two forms
+    # may break apart) and for the shipped weights
+    from lidarinspect.models.pretrained import load_pretrained
+
     x, y = batches[0]
-    grads = []
-    for fwd in forms.values():
-        model.zero_grad(set_to_none=True)
-        loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
-        loss.backward()
-        grads.append((float(loss.detach()), [q.grad.clone() for q in model.parameters()]))
-    dloss = abs(grads[0][0] - grads[1][0])
-    dgrad = max(float((a - b).abs().max() / a.abs().max().clamp_min(1e-12)) for a, b in zip(grads[0][1], grads[1][1], strict=True))
+    agreement = []
+    for label, net in (("fresh model", model), ("shipped robotnet-catenary", load_pretrained("robotnet-catenary").build_model())):
+        net.train()
+        grads = []
+        for fwd in (net, lambda t, net=net: forward_distinct(net, t)):
+            net.zero_grad(set_to_none=True)
+            loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
+            loss.backward()
+            grads.append((float(loss.detach()), [q.grad.clone() for q in net.parameters()]))
+        dloss = abs(grads[0][0] - grads[1][0])
+        dgrad = max(float((a - b).abs().max() / a.abs().max().clamp_min(1e-12))
+                    for a, b in zip(grads[0][1], grads[1][1], strict=True))
+        agreement.append(f"{label}: loss |difference| {dloss:.1e}, largest gradient difference "
+                         f"(relative to the tensor's max) {dgrad:.1e}")
+    model.zero_grad(set_to_none=True)
 
     print(f"{len(batches)} batches x {args.batch_size} x 512 points: {slots:,} slots, {distinct:,} distinct points "
           f"({100 * (1 - distinct / slots):.1f} % of slots are copies); {args.threads} threads, torch {torch.__version__}")
-    print(f"loss |difference| {dloss:.1e}, largest gradient difference (relative to the tensor's max) {dgrad:.1e}")
+    for line in agreement:
+        print(line)
     for what, fn in (("train step", step), ("inference", infer)):
         totals: dict[str, list[float]] = {k: [] for k in forms}
         for fwd in forms.values():
