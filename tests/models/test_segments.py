@@ -57,20 +57,6 @@ def test_forward_distinct_equals_the_padded_forward(net, sizes):
     assert torch.equal(distinct.argmax(-1), padded.argmax(-1))
 
 
-def test_forward_distinct_uses_given_neighbours(net):
-    batch = topped_up_batch([30, 60])
-    calls = []
-
-    def neighbours(xyz: np.ndarray) -> np.ndarray:
-        calls.append(xyz.shape)
-        return net.neighbours(torch.from_numpy(xyz)).numpy()
-
-    with torch.inference_mode():
-        out = forward_distinct(net, batch, neighbours)
-        torch.testing.assert_close(out, net(batch), atol=1e-4, rtol=1e-5)
-    assert calls == [(2, 128, 3)]
-
-
 def test_models_without_segments_run_as_usual():
     torch.manual_seed(0)
     pointnet = create_model("pointnet", num_classes=4, in_channels=3).eval()

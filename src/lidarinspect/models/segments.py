@@ -64,7 +64,7 @@ def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``inverse`` (B·N,) the distinct point of every slot. Points are the same when all their
     channels are bitwise equal."""
     b, n, c = batch.shape
-    rows = np.ascontiguousarray(batch).reshape(b, n, c).view(np.dtype((np.void, c * batch.dtype.itemsize)))
+    rows = np.ascontiguousarray(batch).view(np.dtype((np.void, c * batch.dtype.itemsize)))
     firsts, inverses, offset = [], [], 0
     for i in range(b):
         _, first, inverse = np.unique(rows[i, :, 0], return_index=True, return_inverse=True)
@@ -79,15 +79,14 @@ def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 MIN_COPIES = 0.1
 
 
-def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: Any = None) -> torch.Tensor:
+def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tensor:
     """``model(points)`` evaluated once per distinct point of each sample.
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
     (RobotNet) whose batch repeats points (at least :data:`MIN_COPIES` of its slots); any other
     model, or a batch with fewer copies, runs ``model(points)`` as usual. The kNN rows are those
     of ``model.neighbours`` on the padded samples, computed for the distinct points only (a copy's
-    row is its original's); ``neighbours``: a function (B, N, 3) float32 numpy → (B, N, k) int64
-    numpy used instead (a KD-tree, say).
+    row is its original's).
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
     """
@@ -97,22 +96,16 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor, neighbours: A
     host = points.detach().cpu().numpy()
     first, inverse = distinct_rows(host)
     if len(first) > (1.0 - MIN_COPIES) * b * n:
-        if neighbours is None:
-            return model(points)
-        idx = torch.from_numpy(neighbours(np.ascontiguousarray(host[..., :3]))).to(points.device)
-        return model.forward_with_neighbours(points, idx)
+        return model(points)
     sample = first // n
-    if neighbours is None:  # the rows of the distinct points only (a copy's row is its original's)
-        xyz = points[..., :3].contiguous()
-        bounds = np.searchsorted(sample, np.arange(b + 1))
-        rows = []
-        for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
-            own = torch.from_numpy(first[lo:hi] - i * n).to(points.device)
-            rows.append(model.neighbours(xyz[i:i + 1], xyz[i:i + 1, own])[0])
-        picked = torch.cat(rows).cpu().numpy() + (sample * n)[:, None]  # (M, k) slot ids
-    else:
-        idx = neighbours(np.ascontiguousarray(host[..., :3]))
-        picked = (idx.reshape(b * n, -1) + (np.arange(b, dtype=np.int64) * n).repeat(n)[:, None])[first]
+    # the kNN rows of the distinct points only (a copy's row is its original's)
+    xyz = points[..., :3].contiguous()
+    bounds = np.searchsorted(sample, np.arange(b + 1))
+    rows = []
+    for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        own = torch.from_numpy(first[lo:hi] - i * n).to(points.device)
+        rows.append(model.neighbours(xyz[i:i + 1], xyz[i:i + 1, own])[0])
+    picked = torch.cat(rows).cpu().numpy() + (sample * n)[:, None]  # (M, k) slot ids
     row_idx = inverse[picked]  # (M, k): each distinct point's neighbours, as distinct points
     weight = np.bincount(inverse, minlength=len(first))
     segments = Segments.from_arrays(sample, weight, b, device=points.device)

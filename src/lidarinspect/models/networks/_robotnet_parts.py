@@ -91,7 +91,7 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         return out + conv.bias if conv.bias is not None else out
     out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
     for j in range(1, kk):
-        out = out.addcmul_(gather(x, idx[..., j]), conv.weight[:, 0, j])
+        out.addcmul_(gather(x, idx[..., j]), conv.weight[:, 0, j])
     return out + conv.bias if conv.bias is not None else out
 
 
