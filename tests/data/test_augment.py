@@ -6,7 +6,14 @@ import torch
 
 from lidarinspect.core import ParameterError
 from lidarinspect.data import CatenaryWindows, RoomBlocks
-from lidarinspect.data.augment import Compose, Jitter, RandomDropout, RandomRotate, RandomScale
+from lidarinspect.data.augment import (
+    Compose,
+    Jitter,
+    RandomDropout,
+    RandomFlip,
+    RandomRotate,
+    RandomScale,
+)
 from lidarinspect.io.manifest import read_manifest
 
 ALL = [RandomRotate("y", 90.0), Jitter(0.02, 0.04), RandomScale(0.5, 2.0, anisotropic=True),
@@ -106,3 +113,18 @@ def test_in_datasets(catenary_dir, building_dir):
     p = rb[0]["points"].numpy()
     q = RoomBlocks(building_dir, "train", points=64)[0]["points"].numpy()
     assert np.array_equal(p[:, 2], q[:, 2]) and not np.allclose(p[:, :2], q[:, :2])
+
+
+def test_flip_mirrors_one_axis_about_half_the_time():
+    pts, lab, idx = _inputs()
+    out, lab2, idx2 = RandomFlip("x", p=1.0)(pts, lab, idx, np.random.default_rng(0))
+    assert np.array_equal(out[:, 0], -pts[:, 0]) and np.array_equal(out[:, 1:], pts[:, 1:])
+    assert np.array_equal(lab2, lab) and np.array_equal(idx2, idx)
+    same, *_ = RandomFlip("x", p=0.0)(pts, lab, idx, np.random.default_rng(0))
+    assert np.array_equal(same, pts) and same is not pts
+    flips = [RandomFlip("z")(pts, lab, idx, np.random.default_rng(s))[0][0, 2] == -pts[0, 2] for s in range(200)]
+    assert 70 < sum(flips) < 130
+    assert repr(RandomFlip()) == "RandomFlip(axis='x', p=0.5)"
+    for bad in [lambda: RandomFlip("w"), lambda: RandomFlip("x", 1.5)]:
+        with pytest.raises(ParameterError):
+            bad()

@@ -249,3 +249,19 @@ def test_the_tvm_backend_segments_a_survey_like_eager(tmp_path, survey, seg, mon
     a, b = io.read(tmp_path / "eager.las").fields["label"], io.read(tmp_path / "tvm.las").fields["label"]
     assert tvm["backend"] == "tvm" and (a == b).mean() >= 0.999
     assert abs(tvm["accuracy"]["miou"] - eager["accuracy"]["miou"]) <= 0.002
+
+
+def test_tta_adds_the_evidence_of_the_mirrored_survey(tmp_path, survey, seg):
+    path, cloud = survey
+    tta = Segmenter(model="robotnet-catenary", batch_size=32, tta=True)
+    both, plain = tta.predict(cloud), seg.predict(cloud)
+    # the survey mirrored across the track centre (x = 0 in eq. 7), cut into the same windows
+    mirrored = seg.predict(PointCloud(cloud.xyz * np.array([-1.0, 1.0, 1.0]), fields={"frame": cloud.fields["frame"]}))
+    assert np.allclose(both.logp, plain.logp + mirrored.logp, atol=1e-3)
+    assert both.samples == plain.samples and np.array_equal(both.votes, plain.votes)
+    agree = both.labels == np.argmax(plain.logp + mirrored.logp, axis=1)
+    assert agree.mean() > 0.999 and not np.array_equal(both.labels, plain.labels)
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "t.las"), "--no-progress", "--tta"],
+                                env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert np.array_equal(io.read(tmp_path / "t.las").fields["label"], both.labels)

@@ -310,7 +310,36 @@ def test_evaluate_command_writes_every_output(tmp_path):
     rep = json.loads((out / "report.json").read_text())
     assert rep["model"] == "robotnet" and rep["split"] == "test" and rep["schema"] == "catenary"
     assert rep["points_scored"] <= n and np.array(rep["matrix"]).sum() == rep["points"]
-    assert "Mean accuracy" in (out / "report.md").read_text()
+    assert "Mean accuracy" in (out / "report.md").read_text() and rep["tta"] is False
+    tta = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "tta"), "--batch-size", "4",
+                                   "--device", "cpu", "--tta"])
+    assert tta.exit_code == 0, tta.output
+    rep_tta = json.loads((tmp_path / "tta" / "report.json").read_text())
+    assert rep_tta["tta"] is True and rep_tta["predictions"] == rep["predictions"] and "mirrored" in tta.output
     # a split without scenes is a clear error, not an empty report
     bad = CliRunner().invoke(app, [str(ckpt), str(data), "--split", "train", "--out", str(tmp_path / "x")])
     assert bad.exit_code != 0 and not (tmp_path / "x").exists()
+
+
+def test_mirror_tta_sums_the_evidence_of_the_sample_and_its_mirror_image():
+    class LeansOnX(ProbsAsFeatures):
+        """Stored probabilities plus a vote for class 0 that grows with x: mirroring cancels it."""
+
+        def forward(self, x):
+            boost = torch.zeros_like(x[..., 3:3 + K])
+            boost[..., 0] = 5 * x[..., 0]
+            return super().forward(x) + boost
+
+    probs = np.array([0.3, 0.6, 0.1])
+    item = sample("a", [0, 1], [1, 1], [probs, probs])
+    item["points"][:, 0] = 1.0  # x = +1 m: the plain pass says class 0
+    seen = {}
+    plain = evaluate_model(LeansOnX(), [item], batch_size=1, schema=SCHEMA3,
+                           on_scene=lambda s, i, p, lab: seen.setdefault("plain", p))
+    tta = evaluate_model(LeansOnX(), [item], batch_size=1, schema=SCHEMA3, mirror=("xyz", "rgb"),
+                         on_scene=lambda s, i, p, lab: seen.setdefault("tta", p))
+    assert seen["plain"].tolist() == [0, 0] and plain["miou"] == 0.0
+    assert seen["tta"].tolist() == [1, 1] and tta["miou"] == 1.0  # the boosts cancel: the stored 0.6 wins
+    assert tta["predictions"] == plain["predictions"] == 2  # one fused prediction per point and sample
+    with pytest.raises(ParameterError, match="may not mirror"):
+        evaluate_model(LeansOnX(), [item], batch_size=1, schema=SCHEMA3, mirror=("xyz", "probs"))

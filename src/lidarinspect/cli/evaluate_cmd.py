@@ -99,6 +99,8 @@ def evaluate(
     batch_size: Annotated[int, typer.Option(help="Samples per forward pass.")] = 16,
     device: Annotated[str, typer.Option(help="auto, cpu or cuda.")] = "auto",
     num_workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 0,
+    tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation as `segment --tta`: each sample "
+                                      "also mirrored across x, the evidence summed.")] = False,
 ) -> None:
     """Evaluate a checkpoint: precision, recall, IoU per class, MA, mIoU, OA (seed 000 §4.3)."""
     if split not in ("train", "val", "test"):
@@ -125,10 +127,11 @@ def evaluate(
     if len(dataset) == 0:
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
-    report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers)
+    report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
+                            mirror=tuple(contract["features"]) if tta else None)
     name = _model_name(contract)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, **report}
-    title = f"{name} on {data} ({split})"
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, **report}
+    title = f"{name}{' + mirrored (--tta)' if tta else ''} on {data} ({split})"
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")
     from rich.console import Console

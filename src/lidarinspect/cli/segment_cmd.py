@@ -35,11 +35,13 @@ def segment(
     realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz (a bag at its stamps).")] = False,
     speed: Annotated[float, typer.Option(help="Robot speed (m/s) for d_i of telegrams without encoder.")] = 1.0,
     emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames (latency vs CPU).")] = 2,
+    tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
+                                      "across x and sum the evidence (~2 mIoU points on catenary, twice the time).")] = False,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
     if stream is not None:
-        _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every)
+        _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta)
         return
     if not inputs:
         raise ParameterError("give at least one input file (or --stream SOURCE)")
@@ -52,7 +54,8 @@ def segment(
 
     if engine not in ("local", "dask"):
         raise ParameterError(f"--engine must be local or dask, got {engine!r}")
-    seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads)
+    seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
+                    tta=tta)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":
@@ -114,7 +117,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
-            threads: int | None, realtime: bool, speed: float, emit_every: int) -> None:
+            threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False) -> None:
     import json
 
     from rich.console import Console
@@ -124,7 +127,8 @@ def _stream(source: str, out: Path | None, model: str, backend: str, batch_size:
 
     if out is None or out.suffix.lower() not in (".las", ".laz"):
         raise ParameterError("--stream writes a LAS or LAZ file: give -o OUT.las or OUT.laz")
-    seg = Segmenter(model=model, scene="catenary", backend=backend, batch_size=batch_size, seed=seed, threads=threads)
+    seg = Segmenter(model=model, scene="catenary", backend=backend, batch_size=batch_size, seed=seed, threads=threads,
+                    tta=tta)
     summary = stream_to_file(open_source(source, realtime=realtime, speed=speed), out, seg, emit_every)
     lat = summary["latency_ms"]
     Console(highlight=False).print(

@@ -67,7 +67,7 @@ def train(
     gamma: Annotated[_F, _opt("Factor of the step schedule (default 0.5).")] = None,
     class_weights: Annotated[_S, _opt("none | inverse-frequency | sqrt-inverse-frequency (from the train split).")] = None,
     regularizer_weight: Annotated[_F, _opt("Weight of model.regularizer() (PointNet T-Net, default 1e-3).")] = None,
-    augment: Annotated[list[str] | None, _opt("Augmentation, repeatable: rotate, jitter, scale, dropout[:k=v,...].")] = None,
+    augment: Annotated[list[str] | None, _opt("Augmentation, repeatable: rotate, flip, jitter, scale, dropout[:k=v,...] (flip: mirror x, the two sides of the track).")] = None,
     rotate_axis: Annotated[_S, _opt("Rotation axis: auto (y for catenary, z for rooms) | x | y | z.")] = None,
     patience: Annotated[_I, _opt("Stop after this many epochs without a better val mIoU.")] = None,
     seed: Annotated[_I, _opt("Seed of weights, sampling, augmentation and shuffling (default 0).")] = None,

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..core.errors import ParameterError
 
-__all__ = ["Augmentation", "Compose", "RandomRotate", "Jitter", "RandomScale", "RandomDropout"]
+__all__ = ["Augmentation", "Compose", "RandomRotate", "RandomFlip", "Jitter", "RandomScale", "RandomDropout"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -105,6 +105,28 @@ class RandomRotate(Augmentation):
         out = points.copy()
         out[:, i] = c * points[:, i] - s * points[:, j]
         out[:, j] = s * points[:, i] + c * points[:, j]
+        return out, labels, index
+
+
+class RandomFlip(Augmentation):
+    """Mirror xyz across the plane ``axis`` = 0 (negate that coordinate) with probability ``p``.
+
+    For eq. 7 catenary clouds, ``axis='x'`` swaps the two sides of the track (a mast on the left
+    becomes one on the right, the stagger zig-zag mirrors): a layout the railway builds as well.
+    """
+
+    params = ("axis", "p")
+
+    def __init__(self, axis: str = "x", p: float = 0.5) -> None:
+        if axis not in _AXES:
+            raise ParameterError(f"RandomFlip: axis must be 'x', 'y' or 'z', got {axis!r}")
+        self.axis = axis
+        self.p = _number("RandomFlip", "p", p, 0.0, 1.0)
+
+    def forward(self, points, labels, index, rng):  # type: ignore[no-untyped-def]
+        out = points.copy()
+        if rng.random() < self.p:
+            out[:, _AXES[self.axis]] *= -1
         return out, labels, index
 
 

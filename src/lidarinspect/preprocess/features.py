@@ -8,12 +8,13 @@ Shapes:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from ..core.errors import MissingField
+from ..core.errors import MissingField, ParameterError
 
-__all__ = ["BUILTIN_WIDTHS", "model_features"]
+__all__ = ["BUILTIN_WIDTHS", "model_features", "mirror_x"]
 
 #: features with a known width, which ``fill_missing`` may replace by zeros
 BUILTIN_WIDTHS = {"xyz": 3, "rgb": 3, "intensity": 1, "room_xyz": 3}
@@ -55,3 +56,30 @@ def model_features(
                 arr = arr.astype(np.float32).reshape(m, -1)
                 cols.append(arr * np.float32(intensity_scale) if name == "intensity" else arr)
     return np.concatenate(cols, axis=1)
+
+
+def mirror_x(features: Any, names: tuple[str, ...] | list[str]) -> Any:
+    """The features of the same samples mirrored across x = 0 (test-time augmentation).
+
+    ``xyz`` (local, about the sample's centre) gets x → -x and ``room_xyz`` gets x → 1 - x: the
+    scene mirrored, cut into the same samples. rgb and intensity do not change. Works on a numpy
+    array or a torch tensor (a copy is returned).
+
+    Shapes: features (..., C) with the columns of ``names`` in order → (..., C).
+    """
+    unknown = [n for n in names if n not in BUILTIN_WIDTHS]
+    if unknown:
+        raise ParameterError(f"test-time mirroring knows the features {', '.join(BUILTIN_WIDTHS)}; "
+                             f"{unknown} may not mirror (drop --tta)")
+    width = sum(BUILTIN_WIDTHS[n] for n in names)
+    if features.shape[-1] != width:
+        raise ParameterError(f"mirror_x: features {list(names)} are {width} columns, got {features.shape[-1]}")
+    out = features.clone() if hasattr(features, "clone") else np.array(features, copy=True)
+    col = 0
+    for name in names:
+        if name == "xyz":
+            out[..., col] = -out[..., col]
+        elif name == "room_xyz":
+            out[..., col] = 1 - out[..., col]
+        col += BUILTIN_WIDTHS[name]
+    return out

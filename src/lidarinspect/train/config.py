@@ -44,7 +44,7 @@ DATA_KINDS = ("auto", "manifest", "s3dis", "folder")
 DATASETS = ("auto", "windows", "blocks")
 DEVICES = ("auto", "cpu", "cuda")
 #: config names of the augmentations → classes of :mod:`lidarinspect.data.augment`
-AUGMENT_NAMES = {"rotate": "RandomRotate", "jitter": "Jitter", "scale": "RandomScale", "dropout": "RandomDropout"}
+AUGMENT_NAMES = {"rotate": "RandomRotate", "flip": "RandomFlip", "jitter": "Jitter", "scale": "RandomScale", "dropout": "RandomDropout"}
 
 
 @dataclass

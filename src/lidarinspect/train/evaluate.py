@@ -105,6 +105,7 @@ def evaluate_model(
     stream: bool = True,
     on_scene: SceneCallback | None = None,
     progress: Callable[[int, int], None] | None = None,
+    mirror: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Run ``model`` over ``dataset``, fuse overlapping predictions per point, and score them.
 
@@ -123,6 +124,9 @@ def evaluate_model(
             scene until the end (more memory, any order).
         on_scene: called once per scene with (scene, index, fused prediction, label).
         progress: called with (batches done, batches in all) after every batch.
+        mirror: test-time augmentation: the names of the input features (the checkpoint's
+            ``features``); each sample is also run mirrored across x and the two
+            log-probabilities are summed, as ``segment --tta`` does.
 
     Returns:
         the report dict of :func:`evaluate_predictions` plus ``points_scored`` (distinct
@@ -133,6 +137,7 @@ def evaluate_model(
     from torch.utils.data import DataLoader
 
     from ..models.segments import forward_distinct
+    from ..preprocess.features import mirror_x
 
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ParameterError(f"evaluate_model: batch_size must be a positive integer, got {batch_size!r}")
@@ -166,6 +171,9 @@ def evaluate_model(
             for b, batch in enumerate(loader):
                 pts = batch["points"].to(dev, torch.float32)
                 out = forward_distinct(model, pts)  # a sample's repeated points evaluated once
+                if mirror is not None:
+                    out = torch.log_softmax(out.float(), dim=2) + torch.log_softmax(
+                        forward_distinct(model, mirror_x(pts, mirror)).float(), dim=2)
                 if out.ndim != 3 or out.shape[:2] != pts.shape[:2]:
                     raise ParameterError(
                         f"evaluate_model: the model returned shape {tuple(out.shape)} for input "
