@@ -28,7 +28,7 @@ from lidarinspect.train.report import report_markdown
 
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
-                  eval_seconds: float, command: str, threads: int) -> str:
+                  eval_seconds: float, command: str, threads: int, tta: dict[str, Any] | None = None) -> str:
     cfg = contract.get("config") or {}
     data = contract.get("data") or {}
     scenes = data.get("scenes") or {}
@@ -60,6 +60,15 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         f"- Reproduce: `{command}`.",
         "", "## Held-out test metrics (every point of every test scene scored)", "",
         report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
+    ]
+    if tta is not None:
+        lines += [
+            "## With test-time mirroring (`segment --tta`, `evaluate --tta`; twice the model time)", "",
+            f"mIoU {100 * tta['miou']:.2f} %, mean precision {100 * tta['mean_precision']:.2f} %, "
+            f"MA {100 * tta['mean_accuracy']:.2f} %, OA {100 * tta['overall_accuracy']:.2f} % on the same scenes; per class IoU: "
+            + ", ".join(f"{c['name']} {100 * c['iou']:.2f}" for c in tta["per_class"] if c["iou"] is not None) + ".", "",
+        ]
+    lines += [
         "## Limits",
         "- Trained on simulated scenes only; real scans differ (materials, noise, clutter) and may need fine-tuning "
         "(`lidarinspect train --model ... --data YOUR_LABELLED_LAS/`).",
@@ -85,18 +94,20 @@ def main() -> None:
     t0 = time.perf_counter()
     test = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema)
     eval_seconds = time.perf_counter() - t0
+    tta = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, mirror=tuple(ckpt.contract["features"]))
     contract = dict(ckpt.contract)
     for key in ("format", "version", "versions"):
         contract.pop(key, None)
     keep = {k: test[k] for k in ("overall_accuracy", "mean_accuracy", "mean_precision", "miou", "per_class",
                                  "points_scored")}
-    contract["metrics"] = {**(contract.get("metrics") or {}), "test": keep}
+    contract["metrics"] = {**(contract.get("metrics") or {}), "test": keep,
+                           "test_tta": {k: tta[k] for k in keep}}
     contract["pretrained"] = {"name": args.name, "train_seconds": round(args.seconds, 1),
                               "command": args.command}
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
     out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
     card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds,
-                         args.command, args.threads)
+                         args.command, args.threads, tta)
     tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
     tmp.write_text(card, encoding="utf-8")
     tmp.replace(PRETRAINED_DIR / f"{args.name}.md")

@@ -71,8 +71,8 @@ class Segmenter:
         threads: torch intra-op threads (None: torch's default).
         frame_spacing: metres per frame used to derive frames from z when a catenary cloud has none.
         tta: test-time augmentation: every sample is labelled as it is and mirrored across x
-            (the other side of the track), and the two log-probabilities are summed — about
-            2 mIoU points on the held-out catenary scenes for twice the model time.
+            (the other side of the track), and the two log-probabilities are summed: +1.4 mIoU
+            points on the held-out catenary test scenes, for twice the model time.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
