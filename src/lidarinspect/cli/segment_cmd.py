@@ -36,7 +36,7 @@ def segment(
     speed: Annotated[float, typer.Option(help="Robot speed (m/s) for d_i of telegrams without encoder.")] = 1.0,
     emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames (latency vs CPU).")] = 2,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
-                                      "across x and sum the evidence (catenary test scenes: +1.4 mIoU points; building: -1.6, so not for buildings; twice the time).")] = False,
+                                      "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""

@@ -72,8 +72,8 @@ class Segmenter:
         frame_spacing: metres per frame used to derive frames from z when a catenary cloud has none.
         tta: test-time augmentation: every sample is labelled as it is and mirrored across x
             (the other side of the track), and the two log-probabilities are summed: +1.4 mIoU
-            points on the held-out catenary test scenes, for twice the model time (but -1.6 on
-            the building test scenes, whose rooms are not mirror-symmetric).
+            points on the held-out catenary test scenes, +0.06 on a 10 km one, for twice the model
+            time (but -1.6 on the building test scenes, whose rooms are not mirror-symmetric).
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
