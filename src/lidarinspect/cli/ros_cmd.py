@@ -1,0 +1,49 @@
+"""`lidarinspect ros-node`: the live ROS 1 progress node (seed 001's ROS pipeline)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["ros_node"]
+
+
+def ros_node(
+    design: Annotated[Path, typer.Option("--design", help="The design: .ifc, .urdf, .sdf, a mesh or a labelled reference cloud.")],
+    cloud_topic: Annotated[str, typer.Option(help="PointCloud2 topic of the scan (RTAB-Map's map by default).")] = "/rtabmap/cloud_map",
+    name: Annotated[str, typer.Option(help="Node name: topics ~result, ~report, ~cloud and the service ~compare live under it.")] = "lidarinspect_progress",
+    on_cloud: Annotated[bool, typer.Option("--on-cloud", help="Compare on every cloud received, not only when ~compare is called.")] = False,
+    accumulate: Annotated[bool, typer.Option("--accumulate", help="Compare all clouds received so far (per-scan topics), not the latest.")] = False,
+    no_register: Annotated[bool, typer.Option("--no-register", help="The clouds are already in design coordinates.")] = False,
+    scan_labels: Annotated[str, typer.Option(help="Scan classes from: auto (a 'label' field, else the model), model, file, none.")] = "auto",
+    model: Annotated[str, typer.Option(help="Indoor model for --scan-labels model.")] = "auto",
+    backend: Annotated[str, typer.Option(help="Inference backend.")] = "torch",
+    trajectory: Annotated[Path | None, typer.Option(help="Sensor positions in the cloud's frame (.npz poses, .npy/.csv x y z) for the visibility analysis.")] = None,
+    spacing: Annotated[float, typer.Option(help="Reference sampling spacing, m.")] = 0.02,
+    units: Annotated[str | None, typer.Option(help="Length unit of mesh files that do not say.")] = None,
+    tolerance: Annotated[float, typer.Option(help="Coverage tolerance, m.")] = 0.05,
+    match: Annotated[str, typer.Option(help="Coverage needs the element's class (class), not (geometry), or only near other elements (hybrid).")] = "class",
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Also write each report into this folder.")] = None,
+    frame_id: Annotated[str, typer.Option(help="frame_id of the published messages (the design's frame).")] = "map",
+) -> None:
+    """Run a ROS 1 node: subscribe to a scan, compare it with the design on each ~compare service call (or every
+    cloud), publish lidarinspect_msgs/ProgressReport on ~result, the JSON on ~report and the heat map on ~cloud."""
+    from rich.console import Console
+
+    from ..progress import CompareOptions
+    from ..service.ros_node import ProgressNode
+
+    opts = CompareOptions(tolerance=tolerance, match=match, extra_distance=max(0.2, 2 * tolerance))
+    node = ProgressNode(design, name=name, cloud_topic=cloud_topic, register_scan=not no_register,
+                        scan_labels=scan_labels, model=model, backend=backend, trajectory=trajectory,
+                        spacing=spacing, units=units, options=opts, on_cloud=on_cloud, accumulate=accumulate,
+                        output=output, frame_id=frame_id)
+    node.start()
+    con = Console(highlight=False)
+    con.print(f"{node.resolved('~')}: ready: design {design} ({len(node.reference.cloud):,} reference points, "
+              f"{node.reference_seconds:.1f} s); subscribed to {cloud_topic}; service {node.resolved('~compare')}; "
+              f"publishing {node.resolved('~result')}, {node.resolved('~report')}, {node.resolved('~cloud')}")
+    node.spin()
+    con.print(f"{node.name}: shut down after {node.comparisons} comparison(s)")
