@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _ros import CLI, free_port, ros_master
 from lidarinspect.core.errors import MissingTool
 from lidarinspect.core.mesh import LabelledMesh
 from lidarinspect.core.pointcloud import PointCloud
@@ -22,17 +20,14 @@ from lidarinspect.service import _ros1
 from lidarinspect.service.ros_node import report_fields, summary_line
 from lidarinspect.sim._building_parts import boxes_mesh
 
-CLI = str(Path(sys.executable).with_name("lidarinspect"))
-ROSMASTER = "/usr/bin/rosmaster"
-
 # the robot's side: waits for the node's service, calls it before and after sending the scan, and
 # decodes the custom message from its connection header alone (as a subscriber without the package)
 CLIENT = r"""
 import io, json, sys, time
 import numpy as np
 from lidarinspect.io import read
-from lidarinspect.io.ros_messages import cloud_to_pointcloud2_parts, pointcloud2_to_cloud
-from lidarinspect.service._ros1 import rospy_modules
+from lidarinspect.io.ros_messages import pointcloud2_to_cloud
+from lidarinspect.service._ros1 import pointcloud2_msg, rospy_modules
 ros = rospy_modules(); rospy = ros.rospy
 rospy.init_node("robot", anonymous=True, disable_signals=True)
 scan = read(sys.argv[1])
@@ -48,12 +43,7 @@ rospy.wait_for_service("/lidarinspect_progress/compare", timeout=120)
 call = rospy.ServiceProxy("/lidarinspect_progress/compare", ros.std_srvs.Trigger)
 early = call()
 pub = rospy.Publisher("/scan_map", ros.sensor_msgs.PointCloud2, queue_size=1, latch=True)
-pfs, data, step = cloud_to_pointcloud2_parts(scan)
-pf = ros.sensor_msgs.PointField
-pub.publish(ros.sensor_msgs.PointCloud2(
-    header=ros.std_msgs.Header(frame_id="map"), height=1, width=len(scan), is_bigendian=False, point_step=step,
-    row_step=step * len(scan), data=data.tobytes(), is_dense=True,
-    fields=[pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in pfs]))
+pub.publish(pointcloud2_msg(scan, ros.std_msgs.Header(frame_id="map")))
 deadline = time.time() + 120
 while True:
     answer = call()
@@ -81,8 +71,7 @@ print(json.dumps({
 STREAM_CLIENT = r"""
 import json, sys, time
 from lidarinspect.io import read
-from lidarinspect.io.ros_messages import cloud_to_pointcloud2_parts
-from lidarinspect.service._ros1 import rospy_modules
+from lidarinspect.service._ros1 import pointcloud2_msg, rospy_modules
 ros = rospy_modules(); rospy = ros.rospy
 rospy.init_node("robot", anonymous=True, disable_signals=True)
 scan = read(sys.argv[1])
@@ -92,14 +81,9 @@ pub = rospy.Publisher("/scan_part", ros.sensor_msgs.PointCloud2, queue_size=2)
 deadline = time.time() + 120
 while pub.get_num_connections() == 0 and time.time() < deadline:
     time.sleep(0.1)
-pf = ros.sensor_msgs.PointField
 west = scan.points[:, 0] < 3.0  # the western half of the room first, then the rest
 for part in (scan[west], scan[~west]):
-    pfs, data, step = cloud_to_pointcloud2_parts(part)
-    pub.publish(ros.sensor_msgs.PointCloud2(
-        header=ros.std_msgs.Header(frame_id="map"), height=1, width=len(part), is_bigendian=False, point_step=step,
-        row_step=step * len(part), data=data.tobytes(), is_dense=True,
-        fields=[pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in pfs]))
+    pub.publish(pointcloud2_msg(part, ros.std_msgs.Header(frame_id="map")))
     n = len(reports)
     while len(reports) == n and time.time() < deadline:
         time.sleep(0.1)
@@ -120,32 +104,6 @@ def _scan_without_chair(ref) -> PointCloud:
     pts, lab, eid = ref.cloud.points, ref.cloud.label, ref.cloud.fields["element_id"]
     keep = (eid != 2) & (pts[:, 2] >= -1e-6)
     return PointCloud.from_absolute(pts[keep], fields={"label": np.asarray(lab[keep], np.uint8)}, schema="s3dis")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextlib.contextmanager
-def _ros(tmp_path: Path):
-    """A ROS master on a free port of 127.0.0.1; yields the environment that points nodes to it."""
-    port = _free_port()
-    env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_IP": "127.0.0.1",
-           "ROS_HOME": str(tmp_path / "ros"), "ROS_LOG_DIR": str(tmp_path / "ros" / "log"), "OMP_NUM_THREADS": "1"}
-    master = subprocess.Popen([ROSMASTER, "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
-    try:
-        yield env
-    finally:
-        _stop(master)
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait(10)
 
 
 def test_the_report_fields_carry_the_seed_message_and_completion():
@@ -182,7 +140,7 @@ def test_the_node_compares_a_scan_sent_over_ros_and_stops_cleanly(tmp_path):
     from lidarinspect.io import write
 
     write(_scan_without_chair(ref), tmp_path / "scan.las")
-    with _ros(tmp_path) as env:
+    with ros_master(tmp_path) as env:
         node = subprocess.Popen([CLI, "ros-node", "--design", str(tmp_path / "design.npy"), "--cloud-topic", "/scan_map",
                                  "--no-register", "--scan-labels", "file", "-o", str(tmp_path / "report")],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -215,7 +173,7 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
 
     scan = _scan_without_chair(ref)
     write(scan, tmp_path / "scan.las")
-    with _ros(tmp_path) as env:
+    with ros_master(tmp_path) as env:
         node = subprocess.Popen([CLI, "ros-node", "--design", str(tmp_path / "design.npy"), "--cloud-topic", "/scan_part",
                                  "--no-register", "--on-cloud", "--accumulate"],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -235,7 +193,7 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
 
 
 def test_no_ros_master_is_a_clear_error_not_a_hang(tmp_path):
-    env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{_free_port()}", "ROS_HOME": str(tmp_path)}
+    env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{free_port()}", "ROS_HOME": str(tmp_path)}
     run = subprocess.run([CLI, "ros-node", "--design", str(tmp_path / "none.npy")], env=env, capture_output=True,
                          text=True, timeout=60)
     assert run.returncode == 12, run.stderr

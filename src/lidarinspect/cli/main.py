@@ -29,7 +29,7 @@ def _register_subcommands() -> None:
     from .export_cmd import export
     from .models_cmd import models
     from .progress_cmd import progress, reference
-    from .ros_cmd import ros_node
+    from .ros_cmd import ros_node, ros_segment
     from .segment_cmd import segment
     from .simulate import app as simulate_app
     from .train_cmd import train
@@ -45,6 +45,7 @@ def _register_subcommands() -> None:
     app.command(name="progress")(progress)
     app.command(name="reference")(reference)
     app.command(name="ros-node")(ros_node)
+    app.command(name="ros-segment")(ros_segment)
     app.command(name="view")(view)
 
 

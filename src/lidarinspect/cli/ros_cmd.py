@@ -47,3 +47,37 @@ def ros_node(
               f"publishing {node.resolved('~result')}, {node.resolved('~report')}, {node.resolved('~cloud')}")
     node.spin()
     con.print(f"{node.name}: shut down after {node.comparisons} comparison(s)")
+
+
+def ros_segment(
+    scan_topic: Annotated[str, typer.Option(help="sensor_msgs/LaserScan topic of the 2D scanner.")] = "/scan",
+    odom_topic: Annotated[str, typer.Option(help="nav_msgs/Odometry topic: its path length is the travel distance d_i.")] = "/odom",
+    speed: Annotated[float | None, typer.Option(help="Constant speed in m/s instead of odometry.")] = None,
+    model: Annotated[str, typer.Option(help="A catenary model: pretrained name or checkpoint.")] = "auto",
+    backend: Annotated[str, typer.Option(help="Inference backend.")] = "torch",
+    emit_every: Annotated[int, typer.Option(help="Label a trailing window every N frames (latency vs. work).")] = 2,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Also write the labelled frames to this LAS / LAZ file.")] = None,
+    name: Annotated[str, typer.Option(help="Node name: the labelled frames go to ~labelled.")] = "lidarinspect_segment",
+    frame_id: Annotated[str, typer.Option(help="frame_id of the labelled clouds (eq. 7 coordinates).")] = "track",
+    max_wait: Annotated[float, typer.Option(help="Seconds a scan waits for odometry at its stamp.")] = 0.5,
+) -> None:
+    """Run a ROS 1 node that labels LaserScan frames as they arrive (catenary model, bounded history) and
+    publishes each labelled frame as a PointCloud2 on ~labelled."""
+    from rich.console import Console
+
+    from ..segment import Segmenter
+    from ..service.ros_segment import SegmentNode
+
+    node = SegmentNode(Segmenter(model=model, scene="catenary", backend=backend), name=name, scan_topic=scan_topic,
+                       odom_topic=odom_topic, speed=speed, emit_every=emit_every, output=output, frame_id=frame_id,
+                       max_wait=max_wait)
+    node.start()
+    con = Console(highlight=False)
+    travel = f"{speed} m/s" if speed is not None else odom_topic
+    con.print(f"{node.resolved('~')}: ready: model {node.stream.ckpt.model_name}; scans from {scan_topic}, "
+              f"travel from {travel}; publishing {node.resolved('~labelled')}")
+    s = node.run()
+    lat = s["latency_ms"]
+    con.print(f"{name}: shut down: {s['frames']} frames, {s['points']:,} points labelled, {node.published} clouds "
+              f"published; latency per frame median {lat['median']} ms, p95 {lat['p95']} ms, max {lat['max']} ms"
+              + (f"; wrote {output}" if output is not None else ""))

@@ -37,6 +37,7 @@ from ._bag_distance import travel
 from ._bag_write import write_bag, write_bag2, write_laserscan_bag, write_report_bag
 from ._pointcloud2 import cloud_parts, decode_points
 from .frames import Frames, _check_average, frames_to_cloud
+from .ros_messages import laserscan_arrays
 
 __all__ = ["read_bag", "read_bag_frames", "write_bag", "write_bag2", "write_laserscan_bag", "write_report_bag", "bag_topics"]
 
@@ -163,14 +164,10 @@ def _read_scans(
     geometry: list[tuple[float, float, int]] = []
     intens: list[np.ndarray | None] = []
     for _i, _t, msg in messages(reader, topic, name, limit):
-        r = np.asarray(msg.ranges, dtype=np.float64)
-        lo, hi = float(msg.range_min), float(msg.range_max)
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(r) & (r >= lo) & (r <= hi)
-        ranges.append(np.where(ok, r, np.nan))
-        geometry.append((float(msg.angle_min), float(msg.angle_increment), r.size))
-        inten = np.asarray(msg.intensities, dtype=np.float32)
-        intens.append(inten if inten.size == r.size and r.size else None)
+        r, a0, da, inten = laserscan_arrays(msg)
+        ranges.append(r)
+        geometry.append((a0, da, r.size))
+        intens.append(inten)
         stamps.append(stamp_ns(msg.header))
     if not ranges:
         raise ReadError(f"topic {topic} has no messages", name)

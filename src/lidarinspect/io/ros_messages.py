@@ -18,8 +18,9 @@ import numpy as np
 from ..core.errors import ParameterError, ReadError
 from ..core.pointcloud import PointCloud
 from ._pointcloud2 import PointField, cloud_parts, decode_points, encode_points
+from .frames import Frames
 
-__all__ = ["pointcloud2_to_cloud", "cloud_to_pointcloud2_parts", "stamp_seconds"]
+__all__ = ["pointcloud2_to_cloud", "cloud_to_pointcloud2_parts", "stamp_seconds", "laserscan_arrays", "laserscan_frame"]
 
 #: coordinates at least this large are sent as FLOAT64 (float32 would lose millimetres)
 _SMALL = 1e4
@@ -63,3 +64,24 @@ def cloud_to_pointcloud2_parts(cloud: PointCloud, xyz_dtype: str = "auto") -> tu
         finite = pts[np.isfinite(pts)]
         xyz_dtype = "float64" if finite.size and np.abs(finite).max() >= _SMALL else "float32"
     return encode_points(pts, dict(cloud.fields), xyz_dtype)
+
+
+def laserscan_arrays(msg: Any) -> tuple[np.ndarray, float, float, np.ndarray | None]:
+    """``(ranges (B,) float64 with NaN outside [range_min, range_max], angle_min, angle_increment,
+    intensities (B,) float32 or None)`` of one ``sensor_msgs/LaserScan`` (eq. 7's r_j, a_j)."""
+    r = np.asarray(msg.ranges, dtype=np.float64)
+    lo, hi = float(msg.range_min), float(msg.range_max)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r >= lo) & (r <= hi)
+    inten = np.asarray(msg.intensities, dtype=np.float32)
+    return np.where(ok, r, np.nan), float(msg.angle_min), float(msg.angle_increment), (
+        inten if inten.size == r.size and r.size else None)
+
+
+def laserscan_frame(msg: Any, distance: float) -> Frames:
+    """One LaserScan as a one-frame :class:`Frames` at travel ``distance`` (m; eq. 7's d_i), with its
+    header stamp as the timestamp."""
+    r, a0, da, inten = laserscan_arrays(msg)
+    angles = a0 + np.arange(r.size) * da
+    return Frames(r.reshape(1, -1), angles, np.array([float(distance)]), np.array([stamp_seconds(msg.header.stamp)]),
+                  None if inten is None else inten.reshape(1, -1))

@@ -214,9 +214,10 @@ def open_source(spec: str, realtime: bool = False, speed: float | None = 1.0,
 
 
 def stream_to_file(source: Iterator[tuple[int, Frames]], dest: Any, seg: Segmenter, emit_every: int = 2,
-                   batch_frames: int = 250, on_frames: Any = None) -> dict[str, Any]:
+                   batch_frames: int = 250, on_frames: Any = None, on_labelled: Any = None) -> dict[str, Any]:
     """Label a frame stream into a LAS / LAZ file (written in batches, renamed when the stream
-    ends); returns frames, points, latency percentiles (ms) and frames per second."""
+    ends); returns frames, points, latency percentiles (ms) and frames per second.
+    ``on_labelled(frames)``: called with each list of :class:`LabelledFrame` as soon as it is labelled."""
     from ..io.las import LasChunkWriter
 
     stream = FrameStream(seg, emit_every)
@@ -241,14 +242,20 @@ def stream_to_file(source: Iterator[tuple[int, Frames]], dest: Any, seg: Segment
 
     with LasChunkWriter(dest, compress=dest.lower().endswith(".laz"), codes_max=codes) as w:
         for index, row in source:
-            batch += stream.push(index, row)
+            done = stream.push(index, row)
+            if done and on_labelled is not None:
+                on_labelled(done)
+            batch += done
             frames += 1
             if on_frames is not None:
                 on_frames(1)
             if len(batch) >= batch_frames:
                 write(w, batch)
                 batch = []
-        batch += stream.flush()
+        done = stream.flush()
+        if done and on_labelled is not None:
+            on_labelled(done)
+        batch += done
         write(w, batch)
         if points == 0:
             raise ReadError("the stream delivered no points", dest)

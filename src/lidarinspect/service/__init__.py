@@ -1,4 +1,8 @@
-"""Services around the pipeline: a live ROS 1 node for construction progress (:mod:`.ros_node`).
+"""Services around the pipeline: live ROS 1 nodes.
+
+* :mod:`.ros_node` — construction progress: a scan in, seed 001's ProgressReport out (``lidarinspect ros-node``);
+* :mod:`.ros_segment` — online catenary segmentation: LaserScan in, labelled PointCloud2 out
+  (``lidarinspect ros-segment``).
 
 Nothing here is imported by the rest of the package; rospy is imported only when a node starts.
 """

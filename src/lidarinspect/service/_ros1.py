@@ -17,9 +17,9 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-from ..core.errors import LidarInspectError, MissingTool
+from ..core.errors import LidarInspectError, MissingDependency, MissingTool
 
-__all__ = ["rospy_modules", "report_message_class", "check_master", "MasterUnreachable", "REPORT_TYPE", "MSG_FILE"]
+__all__ = ["rospy_modules", "report_message_class", "odometry_class", "pointcloud2_msg", "check_master", "MasterUnreachable", "REPORT_TYPE", "MSG_FILE"]
 
 REPORT_TYPE = "lidarinspect_msgs/ProgressReport"
 MSG_FILE = Path(__file__).with_name("msg") / "ProgressReport.msg"
@@ -84,3 +84,34 @@ def check_master() -> str:
         raise MasterUnreachable(f"no ROS master answers at {uri} (ROS_MASTER_URI): start one with `roscore` "
                                 "(or `rosmaster --core`), or point ROS_MASTER_URI at the robot's")
     return uri
+
+
+@cache
+def odometry_class() -> Any:
+    """``nav_msgs/Odometry``: Debian's python3-nav-msgs when installed, else generated with genpy
+    from the ROS 1 definition rosbags carries (the same text, so the same MD5: it talks to any
+    odometry publisher)."""
+    ros = rospy_modules()
+    try:
+        return importlib.import_module("nav_msgs.msg").Odometry
+    except ImportError:
+        pass
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise MissingDependency("rosbags", "ros", "nav_msgs/Odometry without python3-nav-msgs") from None
+
+    text, _md5 = get_typestore(Stores.ROS1_NOETIC).generate_msgdef("nav_msgs/msg/Odometry")
+    return ros.genpy_dynamic.generate_dynamic("nav_msgs/Odometry", text)["nav_msgs/Odometry"]
+
+
+def pointcloud2_msg(cloud: Any, header: Any, xyz_dtype: str = "auto") -> Any:
+    """A rospy ``sensor_msgs/PointCloud2`` holding ``cloud`` (a :class:`PointCloud`), one row."""
+    from ..io.ros_messages import cloud_to_pointcloud2_parts
+
+    ros = rospy_modules()
+    pfs, data, step = cloud_to_pointcloud2_parts(cloud, xyz_dtype)
+    pf = ros.sensor_msgs.PointField
+    return ros.sensor_msgs.PointCloud2(
+        header=header, height=1, width=len(cloud), is_bigendian=False, point_step=step, row_step=step * len(cloud),
+        data=data.tobytes(), is_dense=True, fields=[pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in pfs])

@@ -28,11 +28,11 @@ import numpy as np
 
 from ..core.errors import LidarInspectError, ParameterError
 from ..core.pointcloud import PointCloud
-from ..io.ros_messages import cloud_to_pointcloud2_parts, pointcloud2_to_cloud
+from ..io.ros_messages import pointcloud2_to_cloud
 from ..progress import CompareOptions, load_reference, run_progress
 from ..progress.report import heatmap_cloud, write_report
 from ..progress.visibility import load_trajectory
-from ._ros1 import check_master, report_message_class, rospy_modules
+from ._ros1 import check_master, pointcloud2_msg, report_message_class, rospy_modules
 
 __all__ = ["ProgressNode", "report_fields", "summary_line"]
 
@@ -183,10 +183,4 @@ class ProgressNode:
         fields["prediction_file"] = result["inputs"]["scan"]
         self.pub_result.publish(self._report_type(header=header, **fields))
         self.pub_report.publish(ros.std_msgs.String(data=fields["json"]))
-        heat = heatmap_cloud(run)
-        pfs, data, step = cloud_to_pointcloud2_parts(heat)
-        pf = ros.sensor_msgs.PointField
-        self.pub_cloud.publish(ros.sensor_msgs.PointCloud2(
-            header=header, height=1, width=len(heat), is_bigendian=False, point_step=step,
-            row_step=step * len(heat), data=data.tobytes(), is_dense=True,
-            fields=[pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in pfs]))
+        self.pub_cloud.publish(pointcloud2_msg(heatmap_cloud(run), header))
