@@ -17,7 +17,7 @@ from lidarinspect.core.mesh import LabelledMesh
 from lidarinspect.core.pointcloud import PointCloud
 from lidarinspect.progress import DesignModel, reference_from_design, run_progress, save_reference
 from lidarinspect.service import _ros1
-from lidarinspect.service.ros_node import report_fields, summary_line
+from lidarinspect.service.ros_node import report_fields, sensor_position, summary_line
 from lidarinspect.sim._building_parts import boxes_mesh
 
 # the robot's side: waits for the node's service, calls it before and after sending the scan, and
@@ -71,23 +71,32 @@ print(json.dumps({
 STREAM_CLIENT = r"""
 import json, sys, time
 from lidarinspect.io import read
-from lidarinspect.service._ros1 import pointcloud2_msg, rospy_modules
+from lidarinspect.service._ros1 import odometry_class, pointcloud2_msg, rospy_modules
 ros = rospy_modules(); rospy = ros.rospy
 rospy.init_node("robot", anonymous=True, disable_signals=True)
 scan = read(sys.argv[1])
 reports = []
 rospy.Subscriber("/lidarinspect_progress/report", ros.std_msgs.String, lambda m: reports.append(json.loads(m.data)))
 pub = rospy.Publisher("/scan_part", ros.sensor_msgs.PointCloud2, queue_size=2)
+Odometry = odometry_class()
+odom = rospy.Publisher("/odom", Odometry, queue_size=50)
 deadline = time.time() + 120
-while pub.get_num_connections() == 0 and time.time() < deadline:
+while (pub.get_num_connections() == 0 or odom.get_num_connections() == 0) and time.time() < deadline:
     time.sleep(0.1)
+for k in range(10):  # the robot drives along y = 2.5 m, facing +x, its scanner 0.8 m up
+    o = Odometry(header=ros.std_msgs.Header(stamp=rospy.Time(k, 0), frame_id="map"))
+    o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.orientation.w = 1.0 + 0.4 * k, 2.5, 1.0
+    odom.publish(o)
+    time.sleep(0.01)
+time.sleep(0.5)
 west = scan.points[:, 0] < 3.0  # the western half of the room first, then the rest
 for part in (scan[west], scan[~west]):
     pub.publish(pointcloud2_msg(part, ros.std_msgs.Header(frame_id="map")))
     n = len(reports)
     while len(reports) == n and time.time() < deadline:
         time.sleep(0.1)
-print(json.dumps([{"points": r["inputs"]["scan_points"], "completion": r["completion"]} for r in reports]))
+print(json.dumps([{"points": r["inputs"]["scan_points"], "trajectory": r["inputs"]["trajectory"],
+                   "completion": r["completion"]} for r in reports]))
 """
 
 
@@ -118,6 +127,13 @@ def test_the_report_fields_carry_the_seed_message_and_completion():
     assert np.isnan(f["registration_fitness"])  # not registered
     assert json.loads(f["json"])["completion"]["missing"] == 1
     assert "missing classes: chair" in summary_line(d)
+
+
+def test_the_scanner_position_follows_the_robots_heading():
+    half = np.sqrt(0.5)
+    assert np.allclose(sensor_position((1, 2, 0), (0, 0, 0, 1), (0.5, 0, 0.8)), [1.5, 2, 0.8])  # facing +x
+    assert np.allclose(sensor_position((1, 2, 0), (0, 0, half, half), (0.5, 0, 0.8)), [1, 2.5, 0.8])  # +90° yaw
+    assert np.allclose(sensor_position((0, 0, 0), (0, 0, 1, 0), (0.5, 0.2, 0)), [-0.5, -0.2, 0])  # 180°
 
 
 def test_a_missing_rospy_gives_the_install_hint(monkeypatch):
@@ -175,7 +191,8 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
     write(scan, tmp_path / "scan.las")
     with ros_master(tmp_path) as env:
         node = subprocess.Popen([CLI, "ros-node", "--design", str(tmp_path / "design.npy"), "--cloud-topic", "/scan_part",
-                                 "--no-register", "--on-cloud", "--accumulate"],
+                                 "--no-register", "--on-cloud", "--accumulate", "--odom-topic", "/odom",
+                                 "--sensor-offset", "0,0,0.8"],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             client = subprocess.run([sys.executable, "-c", STREAM_CLIENT, str(tmp_path / "scan.las")], env=env,
@@ -189,6 +206,7 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
     west = int((sent.points[:, 0] < 3.0).sum())
     assert [r["points"] for r in reports] == [west, len(scan)], (reports, text[-3000:])
     assert [r["completion"]["missing"] for r in reports] == [1, 1]  # the chair, seen from both halves
+    assert all(r["trajectory"] for r in reports)  # the odometry gave the visibility analysis its path
     assert node.returncode == 0 and "shut down after 2 comparison(s)" in text, text[-3000:]
 
 

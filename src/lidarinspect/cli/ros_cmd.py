@@ -18,9 +18,12 @@ def ros_node(
     accumulate: Annotated[bool, typer.Option("--accumulate", help="Compare all clouds received so far (per-scan topics), not the latest.")] = False,
     no_register: Annotated[bool, typer.Option("--no-register", help="The clouds are already in design coordinates.")] = False,
     scan_labels: Annotated[str, typer.Option(help="Scan classes from: auto (a 'label' field, else the model), model, file, none.")] = "auto",
+    reference_labels: Annotated[str, typer.Option(help="Reference classes from: design (its own), model (seed 001).")] = "design",
     model: Annotated[str, typer.Option(help="Indoor model for --scan-labels model.")] = "auto",
     backend: Annotated[str, typer.Option(help="Inference backend.")] = "torch",
     trajectory: Annotated[Path | None, typer.Option(help="Sensor positions in the cloud's frame (.npz poses, .npy/.csv x y z) for the visibility analysis.")] = None,
+    odom_topic: Annotated[str | None, typer.Option(help="Else a nav_msgs/Odometry topic (in the cloud's frame): the robot's path as it drives.")] = None,
+    sensor_offset: Annotated[str, typer.Option(help="The scanner's mount 'x,y,z' in the robot's base frame, m (with --odom-topic).")] = "0,0,0",
     spacing: Annotated[float, typer.Option(help="Reference sampling spacing, m.")] = 0.02,
     units: Annotated[str | None, typer.Option(help="Length unit of mesh files that do not say.")] = None,
     tolerance: Annotated[float, typer.Option(help="Coverage tolerance, m.")] = 0.05,
@@ -32,12 +35,20 @@ def ros_node(
     cloud), publish lidarinspect_msgs/ProgressReport on ~result, the JSON on ~report and the heat map on ~cloud."""
     from rich.console import Console
 
+    from ..core.errors import ParameterError
     from ..progress import CompareOptions
     from ..service.ros_node import ProgressNode
 
+    try:
+        offset = tuple(float(v) for v in sensor_offset.split(","))
+    except ValueError:
+        raise ParameterError(f"--sensor-offset must be 'x,y,z' in metres, got {sensor_offset!r}") from None
+    if len(offset) != 3:
+        raise ParameterError(f"--sensor-offset must be 'x,y,z' in metres, got {sensor_offset!r}")
     opts = CompareOptions(tolerance=tolerance, match=match, extra_distance=max(0.2, 2 * tolerance))
     node = ProgressNode(design, name=name, cloud_topic=cloud_topic, register_scan=not no_register,
-                        scan_labels=scan_labels, model=model, backend=backend, trajectory=trajectory,
+                        scan_labels=scan_labels, reference_labels=reference_labels, model=model, backend=backend,
+                        trajectory=trajectory, odom_topic=odom_topic, sensor_offset=offset,
                         spacing=spacing, units=units, options=opts, on_cloud=on_cloud, accumulate=accumulate,
                         output=output, frame_id=frame_id)
     node.start()

@@ -32,9 +32,15 @@ from ..io.ros_messages import pointcloud2_to_cloud
 from ..progress import CompareOptions, load_reference, run_progress
 from ..progress.report import heatmap_cloud, write_report
 from ..progress.visibility import load_trajectory
-from ._ros1 import check_master, pointcloud2_msg, report_message_class, rospy_modules
+from ._ros1 import (
+    check_master,
+    odometry_class,
+    pointcloud2_msg,
+    report_message_class,
+    rospy_modules,
+)
 
-__all__ = ["ProgressNode", "report_fields", "summary_line"]
+__all__ = ["ProgressNode", "report_fields", "summary_line", "sensor_position"]
 
 
 def _hex(color: Any) -> str:
@@ -66,6 +72,17 @@ def report_fields(result: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def sensor_position(base: Any, quaternion: Any, offset: Any) -> np.ndarray:
+    """The scanner's position: the base ``(x, y, z)`` plus the mount ``offset`` (base frame) turned by the
+    yaw of ``quaternion`` ``(x, y, z, w)`` (a ground robot: roll and pitch ignored). Shapes: → (3,)."""
+    qx, qy, qz, qw = (float(v) for v in quaternion)
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    c, s = np.cos(yaw), np.sin(yaw)
+    ox, oy, oz = (float(v) for v in offset)
+    bx, by, bz = (float(v) for v in base)
+    return np.array([bx + c * ox - s * oy, by + s * ox + c * oy, bz + oz], np.float64)
+
+
 def summary_line(result: dict[str, Any]) -> str:
     """One line for the service's answer: completion, element counts, missing classes."""
     c = result["completion"]
@@ -78,30 +95,36 @@ class ProgressNode:
     """The node's state and callbacks (see the module docstring); :meth:`start` then :meth:`spin`.
 
     ``design``: any design source of :func:`lidarinspect.progress.load_reference`; ``trajectory``:
-    sensor positions in the scan's frame (file) for the visibility analysis, or None; ``output``: a
+    sensor positions in the scan's frame (file) for the visibility analysis, or None; ``odom_topic``:
+    else a ``nav_msgs/Odometry`` topic in the scan's frame whose poses, moved by ``sensor_offset``
+    (the scanner's mount in the base frame, metres), give those positions as the robot drives; ``output``: a
     folder that also gets each report (``progress.json``, ``report.html``, …) and the scan received.
     The other arguments are those of :func:`lidarinspect.progress.run_progress`.
     """
 
     def __init__(self, design: Any, *, name: str = "lidarinspect_progress", cloud_topic: str = "/rtabmap/cloud_map",
-                 register_scan: bool = True, scan_labels: str = "auto", model: str = "auto", backend: str = "torch",
-                 trajectory: Any = None, spacing: float = 0.02, units: str | None = None,
-                 options: CompareOptions | None = None, on_cloud: bool = False, accumulate: bool = False,
-                 output: Path | None = None, frame_id: str = "map") -> None:
+                 register_scan: bool = True, scan_labels: str = "auto", reference_labels: str = "design",
+                 model: str = "auto", backend: str = "torch", trajectory: Any = None, odom_topic: str | None = None,
+                 sensor_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), spacing: float = 0.02,
+                 units: str | None = None, options: CompareOptions | None = None, on_cloud: bool = False,
+                 accumulate: bool = False, output: Path | None = None, frame_id: str = "map") -> None:
         if not name or "/" in name:
             raise ParameterError(f"a node name is one word without '/', got {name!r}")
         self.ros = rospy_modules()  # fails early, with the install hint, when rospy is missing
         check_master()  # and before the design is sampled, when no master answers
         self.name, self.cloud_topic, self.frame_id = name, cloud_topic, frame_id
-        self.settings = {"register_scan": register_scan, "scan_labels": scan_labels, "model": model,
-                         "backend": backend, "options": options}
+        self.settings = {"register_scan": register_scan, "scan_labels": scan_labels, "reference_labels": reference_labels,
+                         "model": model, "backend": backend, "options": options}
         self.trajectory = None if trajectory is None else load_trajectory(trajectory)
+        self.odom_topic, self.sensor_offset = odom_topic, np.asarray(sensor_offset, np.float64).reshape(3)
+        self._path: list[np.ndarray] = []  # sensor positions from the odometry (subsampled)
         self.on_cloud, self.accumulate, self.output = on_cloud, accumulate, output
         t0 = time.perf_counter()
         self.reference = load_reference(design, spacing=spacing, units=units)
         self.reference_seconds = time.perf_counter() - t0
         self._clouds: list[PointCloud] = []
-        self._lock = threading.Lock()  # one comparison at a time
+        self._lock = threading.Lock()  # guards the clouds and the path (subscriber threads)
+        self._busy = threading.Lock()  # one comparison at a time
         self.comparisons = 0
 
     # -- ROS wiring ------------------------------------------------------------------------------
@@ -117,6 +140,8 @@ class ProgressNode:
         self.sub = ros.rospy.Subscriber(self.cloud_topic, ros.sensor_msgs.PointCloud2, self.handle_cloud,
                                         queue_size=1, buff_size=1 << 26)
         self.service = ros.rospy.Service("~compare", ros.std_srvs.Trigger, self.handle_compare)
+        if self.odom_topic:
+            ros.rospy.Subscriber(self.odom_topic, odometry_class(), self.handle_odometry, queue_size=100)
 
     def spin(self) -> None:
         """Serve until the node is shut down (Ctrl-C, SIGTERM, ``rosnode kill``)."""
@@ -140,6 +165,21 @@ class ProgressNode:
             ok, line = self.compare()
             (self.ros.rospy.loginfo if ok else self.ros.rospy.logerr)(f"{self.name}: {line}")
 
+    def handle_odometry(self, msg: Any) -> None:
+        """The sensor's position (base pose + ``sensor_offset`` turned by the yaw), kept every 5 cm."""
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        pos = sensor_position((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.sensor_offset)
+        with self._lock:
+            if not self._path or np.linalg.norm(pos - self._path[-1]) >= 0.05:
+                self._path.append(pos)
+
+    def sensors(self) -> np.ndarray | None:
+        """The trajectory for the visibility analysis: the file given, else the odometry so far."""
+        if self.trajectory is not None:
+            return self.trajectory
+        with self._lock:
+            return np.array(self._path) if len(self._path) >= 2 else None
+
     def handle_compare(self, _request: Any) -> Any:
         ok, line = self.compare()
         return self.ros.std_srvs.TriggerResponse(success=ok, message=line)
@@ -160,12 +200,12 @@ class ProgressNode:
 
     def compare(self) -> tuple[bool, str]:
         """Compare the current scan with the design and publish; (success, one-line summary or error)."""
-        scan = self.scan()
+        scan, sensors = self.scan(), self.sensors()
         if scan is None:
             return False, f"no point cloud received on {self.cloud_topic} yet"
-        with self._lock:
+        with self._busy:
             try:
-                run = run_progress(scan, self.reference, trajectory=self.trajectory, **self.settings)
+                run = run_progress(scan, self.reference, trajectory=sensors, **self.settings)
             except LidarInspectError as exc:
                 return False, f"{type(exc).__name__}: {exc}"
             result = run.to_dict()
