@@ -90,5 +90,6 @@ def ros_segment(
     s = node.run()
     lat = s["latency_ms"]
     con.print(f"{name}: shut down: {s['frames']} frames, {s['points']:,} points labelled, {node.published} clouds "
-              f"published; latency per frame median {lat['median']} ms, p95 {lat['p95']} ms, max {lat['max']} ms"
+              f"published; latency per frame median {lat['median']} ms, p95 {lat['p95']} ms, max {lat['max']} ms; "
+              f"most scans queued for the model {node.backlog}"
               + (f"; wrote {output}" if output is not None else ""))

@@ -214,7 +214,7 @@ class ProgressNode:
             if self.output is not None:
                 write_report(run, self.output)
             self.comparisons += 1
-        return True, summary_line(result)
+        return True, f"{summary_line(result)} ({run.timings['total_s']:.1f} s)"
 
     def _publish(self, run: Any, result: dict[str, Any]) -> None:
         ros = self.ros

@@ -68,6 +68,7 @@ class SegmentNode:
         self._lock = threading.Lock()
         self._ready: queue.Queue[tuple[int, Frames]] = queue.Queue()
         self.received = self.published = 0
+        self.backlog = 0  # the most scans ever waiting for the model (0-1: it keeps up)
         self.summary: dict[str, Any] | None = None
 
     # -- ROS wiring ------------------------------------------------------------------------------
@@ -107,6 +108,7 @@ class SegmentNode:
                 self._waiting.popleft()
                 self._ready.put((self.received, laserscan_frame(msg, d)))
                 self.received += 1
+                self.backlog = max(self.backlog, self._ready.qsize())
 
     # -- the labelling loop (main thread) ------------------------------------------------------------
     def frames(self) -> Iterator[tuple[int, Frames]]:
