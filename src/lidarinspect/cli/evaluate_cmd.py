@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import typer
 
 from ..core.errors import ParameterError, ReadError, SchemaMismatch
+from .segment_cmd import BLOCK_STRIDE_HELP, parse_block_stride
 
 __all__ = ["evaluate", "dataset_from_contract", "contract_schema"]
 
@@ -58,8 +59,9 @@ def _open_source(data: Path, contract: dict[str, Any]) -> Any:
     return folder_manifest(data, schema.name if schema is not None else None, ratios)
 
 
-def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]) -> Any:
-    """The evaluation dataset (no augmentation) matching a checkpoint contract."""
+def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any], block_stride: Any = None) -> Any:
+    """The evaluation dataset (no augmentation) matching a checkpoint contract; ``block_stride``: that of
+    :class:`lidarinspect.segment.Segmenter` (None: the contract's)."""
     from ..core.schema import get_schema
     from ..data import CatenaryWindows, RoomBlocks
     from ..segment import SamplingPlan
@@ -69,7 +71,7 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     if want is not None and get_schema(source.schema).names != want.names:
         raise SchemaMismatch(f"the model was trained on schema '{want.name}' ({', '.join(want.names)}) "
                              f"but this dataset uses '{source.schema}'", data)
-    plan = SamplingPlan.from_contract(contract)  # the same reading of the contract as `segment`
+    plan = SamplingPlan.from_contract(contract).with_block_stride(block_stride)  # as `segment` reads it
     common: dict[str, Any] = {"augment": None, "cover": True, "points": plan.points, "features": plan.features,
                               "intensity_scale": plan.intensity_scale}
     if plan.kind == "windows":
@@ -101,6 +103,7 @@ def evaluate(
     num_workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 0,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation as `segment --tta`: each sample "
                                       "also mirrored across x, the evidence summed.")] = False,
+    block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
 ) -> None:
     """Evaluate a checkpoint: precision, recall, IoU per class, MA, mIoU, OA (seed 000 §4.3)."""
     if split not in ("train", "val", "test"):
@@ -123,14 +126,16 @@ def evaluate(
     from ..train.report import report_markdown, write_report
 
     model, contract = _load(checkpoint, device)
-    dataset = dataset_from_contract(data, split, contract)
+    stride = parse_block_stride(block_stride)
+    dataset = dataset_from_contract(data, split, contract, stride)
     if len(dataset) == 0:
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None)
     name = _model_name(contract)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, **report}
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta,
+              "block_stride": dataset.stride if hasattr(dataset, "block_size") else None, **report}
     title = f"{name}{' + mirrored (--tta)' if tta else ''} on {data} ({split})"
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")

@@ -52,7 +52,7 @@ class ProgressRun:
                 **self.result.to_dict(), "message": message, "timings": {k: round(v, 3) for k, v in self.timings.items()}}
 
 
-def _labels(cloud: PointCloud, how: str, model: str, backend: str) -> np.ndarray | None:
+def _labels(cloud: PointCloud, how: str, model: str, backend: str, block_stride: Any = "auto") -> np.ndarray | None:
     if how == "none":
         return None
     if how == "file":
@@ -62,7 +62,7 @@ def _labels(cloud: PointCloud, how: str, model: str, backend: str) -> np.ndarray
         return np.asarray(cloud.label, np.uint8)
     from ..segment import Segmenter
 
-    seg = Segmenter(model=model, scene="building", backend=backend)
+    seg = Segmenter(model=model, scene="building", backend=backend, block_stride=block_stride)
     return seg.predict(cloud, scene="building").labels.astype(np.uint8)
 
 
@@ -70,14 +70,15 @@ def run_progress(
     scan: Any, design: Any, *, register_scan: bool = True, init: np.ndarray | None = None, scan_labels: str = "auto",
     reference_labels: str = "design", model: str = "auto", backend: str = "torch", trajectory: Any = "auto",
     spacing: float = 0.02, units: str | None = None, options: CompareOptions | None = None,
-    voxel: float = 0.1, seed: int = 0,
+    voxel: float = 0.1, seed: int = 0, block_stride: Any = "auto",
 ) -> ProgressRun:
     """Load, register, label and compare (see :mod:`lidarinspect.progress`).
 
     ``scan``: a path or PointCloud; ``design``: a path (mesh, URDF / SDF, IFC, labelled cloud)
     or a :class:`Reference`. ``trajectory``: sensor positions in scan coordinates (path or
     (m, 3) array), ``'auto'`` (a ``<scan>.poses.npz`` beside the scan, as the simulator
-    writes) or None (no visibility analysis).
+    writes) or None (no visibility analysis). ``block_stride``: the model's block stride (see
+    :class:`lidarinspect.segment.Segmenter`).
     """
     from .. import io
 
@@ -110,9 +111,9 @@ def run_progress(
     t2 = time.perf_counter()
     if scan_labels == "auto":
         scan_labels = "file" if cloud.label is not None else "model"
-    labels = _labels(aligned, scan_labels, model, backend)
+    labels = _labels(aligned, scan_labels, model, backend, block_stride)
     if reference_labels == "model":
-        ref = Reference(ref.cloud.with_fields(label=_labels(ref.cloud, "model", model, backend)), ref.elements,
+        ref = Reference(ref.cloud.with_fields(label=_labels(ref.cloud, "model", model, backend, block_stride)), ref.elements,
                         ref.source, ref.spacing, ref.unmapped)
     t["segment_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from ..core.errors import ParameterError
@@ -61,3 +61,13 @@ class SamplingPlan:
                        stride=float(norm.get("stride") or width), **common)
         size = float(norm.get("block_size", 1.0))
         return cls(block_size=size, stride=float(norm.get("stride", size)), **common)
+
+    def with_block_stride(self, stride: float | str | None) -> SamplingPlan:
+        """This plan with x-y blocks ``stride`` m apart (``'auto'``: a third of the block size; None:
+        unchanged). Frame-window plans are returned unchanged (their stride counts frames)."""
+        if self.kind != "blocks" or stride is None:
+            return self
+        value = self.block_size / 3 if stride == "auto" else float(stride)
+        if not 0 < value <= self.block_size:
+            raise ParameterError(f"block stride must be in (0, {self.block_size:g}] m (the block size), got {stride!r}")
+        return replace(self, stride=value)

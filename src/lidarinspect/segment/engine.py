@@ -74,11 +74,16 @@ class Segmenter:
             (the other side of the track), and the two log-probabilities are summed: +1.4 mIoU
             points on the held-out catenary test scenes, +0.06 on a 10 km one, for twice the model
             time (but -1.6 on the building test scenes, whose rooms are not mirror-symmetric).
+        block_stride: metres between the x-y blocks of a block model (buildings): ``'auto'`` (a third
+            of the block: every point lies in 3 × 3 overlapping blocks whose evidence is summed; on the
+            building test scenes ``evaluate`` printed mIoU 80.59 % against 67.80 % with the training
+            stride of 1 m, for ~5.5× the model time), a number, or None (the checkpoint's own stride). Frame-window
+            (catenary) models are not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
-                 frame_spacing: float = FRAME_SPACING, tta: bool = False) -> None:
+                 frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -90,6 +95,10 @@ class Segmenter:
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
         self.batch_size, self.seed, self.threads, self.frame_spacing = int(batch_size), int(seed), threads, frame_spacing
         self.tta = bool(tta)
+        if block_stride is not None and block_stride != "auto" and not (
+                isinstance(block_stride, int | float) and block_stride > 0):
+            raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
+        self.block_stride = block_stride
         self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
 
     def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
@@ -103,7 +112,7 @@ class Segmenter:
         if spec not in self._loaded:
             ckpt = resolve_checkpoint(spec)
             backend = make_backend(self.backend_name, ckpt.build_model(), threads=self.threads)
-            plan = SamplingPlan.from_contract(ckpt.contract)
+            plan = SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
             channels = int(ckpt.model_kwargs.get("in_channels", 3))
             if self.tta:
                 mirror_x(np.zeros((1, channels), np.float32), plan.features)  # refuses features it cannot mirror

@@ -107,14 +107,15 @@ class ProgressNode:
                  model: str = "auto", backend: str = "torch", trajectory: Any = None, odom_topic: str | None = None,
                  sensor_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), spacing: float = 0.02,
                  units: str | None = None, options: CompareOptions | None = None, on_cloud: bool = False,
-                 accumulate: bool = False, output: Path | None = None, frame_id: str = "map") -> None:
+                 accumulate: bool = False, output: Path | None = None, frame_id: str = "map",
+                 block_stride: Any = "auto") -> None:
         if not name or "/" in name:
             raise ParameterError(f"a node name is one word without '/', got {name!r}")
         self.ros = rospy_modules()  # fails early, with the install hint, when rospy is missing
         check_master()  # and before the design is sampled, when no master answers
         self.name, self.cloud_topic, self.frame_id = name, cloud_topic, frame_id
         self.settings = {"register_scan": register_scan, "scan_labels": scan_labels, "reference_labels": reference_labels,
-                         "model": model, "backend": backend, "options": options}
+                         "model": model, "backend": backend, "options": options, "block_stride": block_stride}
         self.trajectory = None if trajectory is None else load_trajectory(trajectory)
         self.odom_topic, self.sensor_offset = odom_topic, np.asarray(sensor_offset, np.float64).reshape(3)
         self._path: list[np.ndarray] = []  # sensor positions from the odometry (subsampled)
