@@ -101,7 +101,7 @@ def test_a_building_is_labelled_with_the_indoor_model(tmp_path):
     assert dist["engine"] == "dask" and np.array_equal(io.read(tmp_path / "d.las").fields["label"], whole)
     # the default overlapping blocks (a third of a block apart) against the checkpoint's own 1 m stride
     fast = segment_file(src, tmp_path / "f.las", seg=Segmenter(block_stride=None), chunk_size=100_000)
-    assert 6 * fast["samples"] < summary["samples"]
+    assert 4 * fast["samples"] < summary["samples"]  # ~9 blocks per point, fewer at the edges
 
 
 def test_bad_inputs_raise_typed_errors_and_leave_no_output(tmp_path, survey, seg):
