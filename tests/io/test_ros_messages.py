@@ -10,6 +10,7 @@ from lidarinspect.core.pointcloud import PointCloud
 from lidarinspect.io.ros_messages import (
     cloud_to_pointcloud2_parts,
     pointcloud2_to_cloud,
+    stamp_nanoseconds,
     stamp_seconds,
 )
 
@@ -33,6 +34,7 @@ def test_a_cloud_survives_a_message_round_trip(ros1):
     assert np.array_equal(back.label, cloud.label) and np.allclose(back.fields["intensity"], cloud.fields["intensity"])
     assert back.metadata["frame_id"] == "map"
     assert stamp_seconds(_message(cloud, ros1).header.stamp) == 12.5
+    assert stamp_nanoseconds(_message(cloud, ros1).header.stamp) == 12_500_000_000
 
 
 def test_survey_coordinates_go_as_float64_and_nan_returns_are_dropped():

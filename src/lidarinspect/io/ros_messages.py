@@ -20,7 +20,7 @@ from ..core.pointcloud import PointCloud
 from ._pointcloud2 import PointField, cloud_parts, decode_points, encode_points
 from .frames import Frames
 
-__all__ = ["pointcloud2_to_cloud", "cloud_to_pointcloud2_parts", "stamp_seconds", "laserscan_arrays", "laserscan_frame"]
+__all__ = ["pointcloud2_to_cloud", "cloud_to_pointcloud2_parts", "stamp_seconds", "stamp_nanoseconds", "laserscan_arrays", "laserscan_frame"]
 
 #: coordinates at least this large are sent as FLOAT64 (float32 would lose millimetres)
 _SMALL = 1e4
@@ -31,6 +31,13 @@ def stamp_seconds(stamp: Any) -> float:
     if hasattr(stamp, "secs"):
         return int(stamp.secs) + int(stamp.nsecs) * 1e-9
     return int(getattr(stamp, "sec", 0)) + int(getattr(stamp, "nanosec", 0)) * 1e-9
+
+
+def stamp_nanoseconds(stamp: Any) -> int:
+    """A header stamp in integer nanoseconds (ROS 1 ``secs``/``nsecs`` or ROS 2 ``sec``/``nanosec``)."""
+    if hasattr(stamp, "secs"):
+        return int(stamp.secs) * 1_000_000_000 + int(stamp.nsecs)
+    return int(getattr(stamp, "sec", 0)) * 1_000_000_000 + int(getattr(stamp, "nanosec", 0))
 
 
 def pointcloud2_to_cloud(msg: Any, where: str = "PointCloud2 message") -> PointCloud:

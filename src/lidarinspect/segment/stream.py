@@ -33,7 +33,7 @@ from ..preprocess.tiling import cover_chunk
 from .engine import Segmenter
 
 __all__ = ["FrameStream", "LabelledFrame", "frames_file_source", "bag_source", "socket_source", "open_source", "stream_to_file",
-           "SCAN_HZ"]
+           "latency_summary", "SCAN_HZ"]
 
 SCAN_HZ = 25.0  # SICK LMS511 frames per second (seed 000)
 
@@ -259,9 +259,14 @@ def stream_to_file(source: Iterator[tuple[int, Frames]], dest: Any, seg: Segment
         write(w, batch)
         if points == 0:
             raise ReadError("the stream delivered no points", dest)
-    lat = 1000 * np.asarray(stream.latencies)
     seconds = time.perf_counter() - t0
     return {"output": dest, "frames": frames, "points": points, "seconds": round(seconds, 3),
             "frames_per_second": round(frames / max(seconds, 1e-9), 1),
-            "latency_ms": {"median": round(float(np.median(lat)), 1), "p95": round(float(np.percentile(lat, 95)), 1),
-                           "max": round(float(lat.max()), 1)}}
+            "latency_ms": latency_summary(stream.latencies)}
+
+
+def latency_summary(latencies: list[float]) -> dict[str, float]:
+    """Median, p95 and max of per-frame latencies (seconds) in milliseconds (0 when there are none)."""
+    lat = 1000 * np.asarray(latencies or [0.0])
+    return {"median": round(float(np.median(lat)), 1), "p95": round(float(np.percentile(lat, 95)), 1),
+            "max": round(float(lat.max()), 1)}

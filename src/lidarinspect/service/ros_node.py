@@ -194,10 +194,8 @@ class ProgressNode:
             return None
         if len(clouds) == 1:
             return clouds[0]
-        common = set(clouds[0].fields).intersection(*(c.fields for c in clouds[1:]))
-        xyz = np.concatenate([c.points for c in clouds])
-        fields = {k: np.concatenate([c.fields[k] for c in clouds]) for k in clouds[0].fields if k in common}
-        return PointCloud.from_absolute(xyz, fields=fields, source=f"{len(clouds)} clouds on {self.cloud_topic}")
+        common = [k for k in clouds[0].fields if all(k in c.fields for c in clouds[1:])]
+        return PointCloud.concat([c.select(common) for c in clouds])  # the fields every cloud has
 
     def compare(self) -> tuple[bool, str]:
         """Compare the current scan with the design and publish; (success, one-line summary or error)."""

@@ -29,18 +29,13 @@ import numpy as np
 from ..core.errors import ParameterError
 from ..core.pointcloud import PointCloud
 from ..io.frames import Frames
-from ..io.ros_messages import laserscan_frame
+from ..io.ros_messages import laserscan_frame, stamp_nanoseconds
 from ..segment.engine import Segmenter
-from ..segment.stream import FrameStream, LabelledFrame, stream_to_file
+from ..segment.stream import FrameStream, LabelledFrame, latency_summary, stream_to_file
 from ._ros1 import check_master, odometry_class, pointcloud2_msg, rospy_modules
 from ._travel import LiveTravel
 
 __all__ = ["SegmentNode"]
-
-
-def _stamp_ns(header: Any) -> int:
-    s = header.stamp
-    return int(s.secs) * 1_000_000_000 + int(s.nsecs)
 
 
 class SegmentNode:
@@ -87,13 +82,13 @@ class SegmentNode:
     # -- callbacks (subscriber threads) ------------------------------------------------------------
     def handle_scan(self, msg: Any) -> None:
         with self._lock:
-            self._waiting.append((_stamp_ns(msg.header), msg, time.monotonic()))
+            self._waiting.append((stamp_nanoseconds(msg.header.stamp), msg, time.monotonic()))
         self._release()
 
     def handle_odometry(self, msg: Any) -> None:
         p = msg.pose.pose.position
         with self._lock:
-            self.travel.add_odometry(_stamp_ns(msg.header), (float(p.x), float(p.y), float(p.z)))
+            self.travel.add_odometry(stamp_nanoseconds(msg.header.stamp), (float(p.x), float(p.y), float(p.z)))
         self._release()
 
     def _release(self, everything: bool = False) -> None:
@@ -158,8 +153,5 @@ class SegmentNode:
         done = self.stream.flush()
         self.publish(done)
         points += sum(len(d.labels) for d in done)
-        lat = 1000 * np.asarray(self.stream.latencies or [0.0])
-        self.summary = {"frames": self.received, "points": points,
-                        "latency_ms": {"median": round(float(np.median(lat)), 1),
-                                       "p95": round(float(np.percentile(lat, 95)), 1), "max": round(float(lat.max()), 1)}}
+        self.summary = {"frames": self.received, "points": points, "latency_ms": latency_summary(self.stream.latencies)}
         return self.summary
