@@ -1,7 +1,7 @@
 """Construction-progress accuracy on simulated buildings at known stages (unseen seeds).
 
     python benchmarks/progress_bench.py [--seeds 9201 9202] [--stages 0.35 0.6 0.9] [--rooms 3]
-        [--labels file model] [--match class] [--offset 2.0 10] [--work runs/progress_bench]
+        [--labels file model prior] [--prior-odds 30] [--match class] [--offset 2.0 10] [--work runs/progress_bench]
 
 For every seed × stage: simulate the survey (VLP-16 robot, true poses) and write it as
 `lidarinspect simulate building` does; load the design from its `design.glb` (the mesh route,
@@ -11,6 +11,8 @@ register it back (error printed); then compare the scan with the design once per
 
   file    the simulator's own labels (a perfect segmentation: isolates the comparison)
   model   the shipped robotnet-building model's labels (the seed-001 pipeline)
+  prior   the same model's evidence with the design as a prior (lidarinspect.progress.prior),
+          once per --prior-odds value (the model runs once per case for model and prior)
 
 Truth per element: the share of its reference points below (built fraction × its height)
 — the same area-weighted definition the tool estimates. Prints per case and label source:
@@ -40,6 +42,7 @@ from lidarinspect.progress import (  # noqa: E402
     rigid_transform,
     transform_error,
 )
+from lidarinspect.progress.prior import DEFAULT_ODDS, design_prior_labels  # noqa: E402
 from lidarinspect.segment import Segmenter  # noqa: E402
 from lidarinspect.sim.building_survey import (  # noqa: E402
     simulate_building_survey,
@@ -70,13 +73,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[9201, 9202])
     ap.add_argument("--stages", type=float, nargs="+", default=[0.35, 0.6, 0.9])
     ap.add_argument("--rooms", type=int, default=3)
-    ap.add_argument("--labels", nargs="+", default=["file", "model"], choices=["file", "model"])
+    ap.add_argument("--labels", nargs="+", default=["file", "model", "prior"], choices=["file", "model", "prior"])
+    ap.add_argument("--prior-odds", type=float, nargs="+", default=[DEFAULT_ODDS])
     ap.add_argument("--match", default="class", choices=["class", "geometry"])
     ap.add_argument("--offset", type=float, nargs=2, default=[2.0, 10.0], metavar=("METRES", "DEGREES"))
     ap.add_argument("--work", type=Path, default=Path("runs/progress_bench"))
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    seg = Segmenter(model="auto", scene="building") if "model" in args.labels else None
+    seg = Segmenter(model="auto", scene="building") if {"model", "prior"} & set(args.labels) else None
+    sources = [(h, None) for h in args.labels if h != "prior"]
+    sources += [(f"prior {o:g}", o) for o in args.prior_odds] if "prior" in args.labels else []
     offset = rigid_transform(args.offset[1], (args.offset[0], 0.3, 0.1))
     rows = []
     print(f"progress_bench: seeds {args.seeds}, stages {args.stages}, {args.rooms} rooms, labels {args.labels}, "
@@ -110,10 +116,21 @@ def main() -> None:
             print(f"\nseed {seed} stage {stage}: {len(scan):,} scan points, {len(ref.cloud):,} reference points, "
                   f"{len(truth)} elements ({sum(not t['built'] for t in truth.values())} missing); "
                   f"simulate {t_sim:.1f} s; registration error {reg_txt} in {t_reg:.1f} s")
-            for how in args.labels:
+            pred, t_model = None, 0.0
+            for how, odds in sources:
                 t2 = time.perf_counter()
-                labels = scan.label if how == "file" else seg.predict(scan, scene="building").labels
-                t_lab = time.perf_counter() - t2
+                ran = how != "file" and pred is None
+                if ran:
+                    pred = seg.predict(scan, scene="building")
+                    t_model = time.perf_counter() - t2
+                if how == "file":
+                    labels = scan.label
+                elif odds is None:
+                    labels = pred.labels
+                else:
+                    ids = [c.id for c in seg.load("building")[0].schema.classes]
+                    labels = design_prior_labels(scan.points, pred.logp, pred.votes, ids, ref, odds=odds)
+                t_lab = time.perf_counter() - t2 + (t_model if how != "file" and not ran else 0.0)  # with the model's time
                 t3 = time.perf_counter()
                 res = compare(scan.points, labels, ref, sensors=sensors, options=CompareOptions(match=args.match))
                 t_cmp = time.perf_counter() - t3
@@ -122,13 +139,13 @@ def main() -> None:
                 p = s["tp"] / max(1, s["tp"] + s["fp"])
                 r = s["tp"] / max(1, s["tp"] + s["fn"])
                 errs = ", ".join(f"{k} {v:+.1f}" if v is not None else f"{k} n/a" for k, v in s["errors"].items())
-                print(f"  labels {how:5s}: max |completion error| {worst:5.2f} pp; missing P {p:.3f} R {r:.3f} "
+                print(f"  labels {how:9s}: max |completion error| {worst:5.2f} pp; missing P {p:.3f} R {r:.3f} "
                       f"(tp {s['tp']} fp {s['fp']} fn {s['fn']}); unobserved {s['unobserved']}; "
                       f"labels {t_lab:.1f} s, compare {t_cmp:.1f} s")
                 print(f"    per class (pp): {errs}")
                 rows.append({"seed": seed, "stage": stage, "labels": how, "rot_deg": rot, "shift_m": shift, **s})
     print("\nsummary")
-    for how in args.labels:
+    for how, _ in sources:
         sel = [r for r in rows if r["labels"] == how]
         tp, fp, fn = (sum(r[k] for r in sel) for k in ("tp", "fp", "fn"))
         per_class: dict[str, float] = {}
@@ -141,7 +158,7 @@ def main() -> None:
               + ", ".join(f"{k} {v:.2f}" for k, v in per_class.items()))
         print(f"    classes within ±3 pp: {within}/{len(per_class)}; missing elements: precision "
               f"{tp / max(1, tp + fp):.3f}, recall {tp / max(1, tp + fn):.3f} (tp {tp}, fp {fp}, fn {fn})")
-    regs = [r for r in rows if r["labels"] == args.labels[0]]
+    regs = [r for r in rows if r["labels"] == sources[0][0]]
     rots = [r["rot_deg"] for r in regs]
     shifts = [r["shift_m"] * 100 for r in regs]
     print(f"  registration ({args.offset[0]} m, {args.offset[1]}°): max rotation error {np.nanmax(rots):.3f}°, "

@@ -34,6 +34,8 @@ def progress(
     deviation: Annotated[str, typer.Option(help="Deviation: plane (to the design surface) or c2c (nearest design point).")] = "plane",
     voxel: Annotated[float, typer.Option(help="Registration voxel (FPFH / RANSAC), m.")] = 0.1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
+    design_prior: Annotated[float, typer.Option(help="Model labels: the design's classes within --tolerance of a point "
+                                                "are this many times as likely a priori (Bayes; 0: the model alone).")] = 100.0,
     init: Annotated[str | None, typer.Option(help="Rough pose scan → design 'x,y,z,yaw_deg' instead of the global search.")] = None,
     save_reference: Annotated[Path | None, typer.Option(help="Also write the reference cloud here (.npy or any format).")] = None,
     ros_bag: Annotated[Path | None, typer.Option("--ros-bag", help="Also write the result for ROS: /progress/report "
@@ -67,7 +69,7 @@ def progress(
     run = run_progress(scan, design, register_scan=not no_register, init=rough, scan_labels=scan_labels,
                        reference_labels=reference_labels, model=model, backend=backend,
                        trajectory=None if trajectory == "none" else trajectory, spacing=spacing, units=units,
-                       options=opts, voxel=voxel, block_stride=parse_block_stride(block_stride))
+                       options=opts, voxel=voxel, block_stride=parse_block_stride(block_stride), design_prior=design_prior)
     paths = write_report(run, out)
     if save_reference is not None:
         _save_ref(run.reference, save_reference)

@@ -33,6 +33,8 @@ def ros_node(
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Also write each report into this folder.")] = None,
     frame_id: Annotated[str, typer.Option(help="frame_id of the published messages (the design's frame).")] = "map",
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
+    design_prior: Annotated[float, typer.Option(help="Model labels: prior odds of the design's classes near each point "
+                                                "(0: the model alone); see lidarinspect progress.")] = 100.0,
 ) -> None:
     """Run a ROS 1 node: subscribe to a scan, compare it with the design on each ~compare service call (or every
     cloud), publish lidarinspect_msgs/ProgressReport on ~result, the JSON on ~report and the heat map on ~cloud."""
@@ -53,7 +55,8 @@ def ros_node(
                         scan_labels=scan_labels, reference_labels=reference_labels, model=model, backend=backend,
                         trajectory=trajectory, odom_topic=odom_topic, sensor_offset=offset,
                         spacing=spacing, units=units, options=opts, on_cloud=on_cloud, accumulate=accumulate,
-                        output=output, frame_id=frame_id, block_stride=parse_block_stride(block_stride))
+                        output=output, frame_id=frame_id, block_stride=parse_block_stride(block_stride),
+                        design_prior=design_prior)
     node.start()
     con = Console(highlight=False)
     con.print(f"{node.resolved('~')}: ready: design {design} ({len(node.reference.cloud):,} reference points, "

@@ -9,8 +9,10 @@ labels (from the scan file, a model, or none for a geometry-only comparison) and
   stray points a model gives a class do not make it present); plus elements built / partial /
   missing and completion %;
 * **per element** — coverage (share of the element's design points with a scan point within
-  ``tolerance`` that is attributed to the element — its nearest design point is the element's
-  — and, with ``match='class'``, has the element's class), completion and status
+  ``tolerance`` that is attributed to the element — its nearest design point is the element's,
+  nearer by ``margin`` than any other element's, so a bare door reveal does not count for the
+  missing frame that would line it — and, with ``match='class'``, has the element's class; an
+  element with fewer than ``min_scan_points`` such scan points has none), completion and status
   (:mod:`._elements`), deviation;
 * **completion %** per class and overall, area-weighted (design points are area-uniform, so
   point counts are areas); elements that were not observable are left out and reported;
@@ -47,6 +49,8 @@ class CompareOptions:
     match: str = "class"  # 'class': a covering scan point must have the element's class too; 'geometry': not;
     # 'hybrid': 'class', but where no other element's surface lies within ``distinct`` m, geometry suffices
     distinct: float = 0.15
+    margin: float = 0.03  # a scan point shows its nearest element only when that surface is nearer than any other by this
+    min_scan_points: int = 10  # fewer attributed (class-matching) scan points than this cover nothing
     extra_distance: float = 0.20
     deviation: str = "plane"  # or 'c2c'
     bin_height: float | None = None  # default: tolerance
@@ -63,6 +67,8 @@ class CompareOptions:
     def __post_init__(self) -> None:
         if not self.tolerance > 0 or not self.extra_distance >= self.tolerance:
             raise ParameterError(f"need tolerance > 0 and extra_distance >= tolerance, got {self.tolerance}, {self.extra_distance}")
+        if not 0 <= self.margin < self.tolerance or self.min_scan_points < 1:
+            raise ParameterError(f"need 0 <= margin < tolerance and min_scan_points >= 1, got {self.margin}, {self.min_scan_points}")
         if self.match not in ("class", "geometry", "hybrid"):
             raise ParameterError(f"match must be 'class', 'geometry' or 'hybrid', got {self.match!r}")
         if self.deviation not in ("plane", "c2c"):
@@ -95,9 +101,10 @@ class ProgressResult:
 
 
 def _covered(scan_xyz: np.ndarray, scan_labels: np.ndarray | None, scan_el: np.ndarray, ref_xyz: np.ndarray,
-             ref_labels: np.ndarray, ref_el: np.ndarray, tol: float, match: str) -> np.ndarray:
-    """Design points with a scan point within ``tol`` that is attributed to the same element (its nearest
-    design point belongs to it) and, with ``match='class'`` and scan labels, has the element's class."""
+             ref_labels: np.ndarray, ref_el: np.ndarray, tol: float, match: str, min_points: int = 1) -> np.ndarray:
+    """Design points with a scan point within ``tol`` that is attributed to the same element (``scan_el``)
+    and, with ``match='class'`` and scan labels, has the element's class; elements with fewer than
+    ``min_points`` such scan points get none (a few stray points do not build an element)."""
     from scipy.spatial import cKDTree
 
     out = np.zeros(len(ref_xyz), bool)
@@ -114,11 +121,44 @@ def _covered(scan_xyz: np.ndarray, scan_labels: np.ndarray | None, scan_el: np.n
         s_idx = s_order[slice(*s_of[e])]
         if match == "class" and scan_labels is not None:
             s_idx = s_idx[scan_labels[s_idx] == ref_labels[r_idx[0]]]
-        if not len(s_idx):
+        if len(s_idx) < min_points:
             continue
         d, _ = cKDTree(scan_xyz[s_idx]).query(ref_xyz[r_idx], distance_upper_bound=tol)
         out[r_idx] = np.isfinite(d)
     return out
+
+
+def _attributed(scan_xyz: np.ndarray, dist: np.ndarray, nearest: np.ndarray, ref_xyz: np.ndarray, ref_el: np.ndarray,
+                normals: np.ndarray | None, tol: float, margin: float, k: int = 32, chunk: int = 65536) -> np.ndarray:
+    """The element each scan point shows, or -1: its nearest design point's element when that point is within
+    ``tol`` and the element's surface is nearer by at least ``margin`` than any other element's. A scan point
+    between two elements (a bare reveal where a door lining would be: on the wall's end face and the missing
+    lining's outer face at once, ~5 cm from its inner face) shows neither. Surface distances are the distances
+    to the tangent planes of the ``k`` nearest design points (with ``normals``; else to the points), so the
+    design's sampling noise does not decide; elements with no design point among those ``k`` are farther."""
+    from scipy.spatial import cKDTree
+
+    el = np.where(dist <= tol, ref_el[nearest], -1)
+    near = np.flatnonzero(el >= 0)
+    if margin <= 0 or not len(near):
+        return el
+    tree = cKDTree(ref_xyz)
+    kk = min(k, len(ref_xyz))
+    for lo in range(0, len(near), chunk):
+        rows = near[lo : lo + chunk]
+        d, j = tree.query(scan_xyz[rows], k=kk, distance_upper_bound=tol + margin, workers=-1)
+        d, j = d.reshape(len(rows), -1), j.reshape(len(rows), -1)
+        found = np.isfinite(d)
+        jj = np.where(found, j, 0)
+        if normals is not None:
+            gap = np.abs(np.einsum("nkc,nkc->nk", scan_xyz[rows][:, None, :] - ref_xyz[jj], normals[jj]))
+        else:
+            gap = d
+        own = found & (ref_el[jj] == el[rows][:, None])
+        d_own = np.where(own, gap, np.inf).min(1)
+        d_other = np.where(found & ~own, gap, np.inf).min(1)
+        el[rows[d_other - d_own < margin]] = -1
+    return el
 
 
 def _ambiguous(ref_xyz: np.ndarray, ref_el: np.ndarray, tol: float) -> np.ndarray:
@@ -197,11 +237,13 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
         dev = np.abs(np.einsum("ij,ij->i", sxyz - rxyz[nearest], n))
     attributed = dist <= opt.extra_distance
     near_el = np.where(attributed, reid[nearest], -1)
-    scan_el = np.where(dist <= opt.tolerance, reid[nearest], -1)
-    covered = _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, "geometry" if opt.match == "geometry" else "class")
+    normals = np.asarray(ref.cloud.fields["normal"], np.float64) if "normal" in ref.cloud.fields else None
+    scan_el = _attributed(sxyz, dist, nearest, rxyz, reid, normals, opt.tolerance, opt.margin)
+    how = "geometry" if opt.match == "geometry" else "class"
+    covered = _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, how, opt.min_scan_points)
     if opt.match == "hybrid" and slab is not None:  # geometry alone suffices where no other element is near
         distinct = ~_ambiguous(rxyz, reid, opt.distinct)
-        covered |= distinct & _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, "geometry")
+        covered |= distinct & _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, "geometry", opt.min_scan_points)
     ambiguous = _ambiguous(rxyz, reid, opt.tolerance)
     covered &= ~ambiguous
     seen &= ~ambiguous

@@ -12,6 +12,7 @@ import numpy as np
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from .compare import CompareOptions, ProgressResult, compare
+from .prior import DEFAULT_ODDS, design_prior_labels
 from .reference import Reference, load_reference
 from .register import Registration, register
 from .visibility import load_trajectory
@@ -52,7 +53,10 @@ class ProgressRun:
                 **self.result.to_dict(), "message": message, "timings": {k: round(v, 3) for k, v in self.timings.items()}}
 
 
-def _labels(cloud: PointCloud, how: str, model: str, backend: str, block_stride: Any = "auto") -> np.ndarray | None:
+def _labels(cloud: PointCloud, how: str, model: str, backend: str, block_stride: Any = "auto",
+            prior: tuple[Reference, float, float] | None = None) -> np.ndarray | None:
+    """The scan's labels from ``how``; model labels with ``prior`` = (reference, odds, tolerance) use the design as a
+    prior (:mod:`.prior`; the cloud must then be in design coordinates)."""
     if how == "none":
         return None
     if how == "file":
@@ -63,14 +67,18 @@ def _labels(cloud: PointCloud, how: str, model: str, backend: str, block_stride:
     from ..segment import Segmenter
 
     seg = Segmenter(model=model, scene="building", backend=backend, block_stride=block_stride)
-    return seg.predict(cloud, scene="building").labels.astype(np.uint8)
+    pred = seg.predict(cloud, scene="building")
+    if prior is None:
+        return pred.labels.astype(np.uint8)
+    ids = [c.id for c in seg.load("building")[0].schema.classes]
+    return design_prior_labels(cloud.points, pred.logp, pred.votes, ids, prior[0], odds=prior[1], tolerance=prior[2])
 
 
 def run_progress(
     scan: Any, design: Any, *, register_scan: bool = True, init: np.ndarray | None = None, scan_labels: str = "auto",
     reference_labels: str = "design", model: str = "auto", backend: str = "torch", trajectory: Any = "auto",
     spacing: float = 0.02, units: str | None = None, options: CompareOptions | None = None,
-    voxel: float = 0.1, seed: int = 0, block_stride: Any = "auto",
+    voxel: float = 0.1, seed: int = 0, block_stride: Any = "auto", design_prior: float | None = DEFAULT_ODDS,
 ) -> ProgressRun:
     """Load, register, label and compare (see :mod:`lidarinspect.progress`).
 
@@ -78,7 +86,8 @@ def run_progress(
     or a :class:`Reference`. ``trajectory``: sensor positions in scan coordinates (path or
     (m, 3) array), ``'auto'`` (a ``<scan>.poses.npz`` beside the scan, as the simulator
     writes) or None (no visibility analysis). ``block_stride``: the model's block stride (see
-    :class:`lidarinspect.segment.Segmenter`).
+    :class:`lidarinspect.segment.Segmenter`). ``design_prior``: the prior odds of the design's classes
+    near each point when the model labels the scan (:mod:`.prior`; None or 0: the model's labels as they are).
     """
     from .. import io
 
@@ -86,6 +95,8 @@ def run_progress(
         raise ParameterError(f"scan_labels must be one of {', '.join(SCAN_LABELS)}, got {scan_labels!r}")
     if reference_labels not in REFERENCE_LABELS:
         raise ParameterError(f"reference_labels must be one of {', '.join(REFERENCE_LABELS)}, got {reference_labels!r}")
+    if design_prior is not None and design_prior != 0 and not design_prior >= 1:
+        raise ParameterError(f"design_prior must be >= 1 (odds), or 0 / None for none, got {design_prior!r}")
     t: dict[str, float] = {}
     t0 = time.perf_counter()
     scan_path = Path(scan) if not isinstance(scan, PointCloud) else None
@@ -111,7 +122,9 @@ def run_progress(
     t2 = time.perf_counter()
     if scan_labels == "auto":
         scan_labels = "file" if cloud.label is not None else "model"
-    labels = _labels(aligned, scan_labels, model, backend, block_stride)
+    tol = (options or CompareOptions()).tolerance
+    prior = (ref, float(design_prior), tol) if design_prior else None
+    labels = _labels(aligned, scan_labels, model, backend, block_stride, prior)
     if reference_labels == "model":
         ref = Reference(ref.cloud.with_fields(label=_labels(ref.cloud, "model", model, backend, block_stride)), ref.elements,
                         ref.source, ref.spacing, ref.unmapped)
@@ -124,6 +137,7 @@ def run_progress(
               "scan_points": len(cloud), "reference_points": len(ref.cloud), "spacing": ref.spacing,
               "scan_labels": scan_labels, "reference_labels": reference_labels,
               "model": model if scan_labels == "model" or reference_labels == "model" else None,
+              "design_prior": float(design_prior) if design_prior and scan_labels == "model" else None,
               "registered": bool(register_scan), "trajectory": sensors is not None, "unmapped": ref.unmapped}
     return ProgressRun(result, ref, aligned, labels, reg, inputs, t)
 

@@ -30,6 +30,7 @@ from ..core.errors import LidarInspectError, ParameterError
 from ..core.pointcloud import PointCloud
 from ..io.ros_messages import pointcloud2_to_cloud
 from ..progress import CompareOptions, load_reference, run_progress
+from ..progress.prior import DEFAULT_ODDS
 from ..progress.report import heatmap_cloud, write_report
 from ..progress.visibility import load_trajectory
 from ._ros1 import (
@@ -108,14 +109,15 @@ class ProgressNode:
                  sensor_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), spacing: float = 0.02,
                  units: str | None = None, options: CompareOptions | None = None, on_cloud: bool = False,
                  accumulate: bool = False, output: Path | None = None, frame_id: str = "map",
-                 block_stride: Any = "auto") -> None:
+                 block_stride: Any = "auto", design_prior: float | None = DEFAULT_ODDS) -> None:
         if not name or "/" in name:
             raise ParameterError(f"a node name is one word without '/', got {name!r}")
         self.ros = rospy_modules()  # fails early, with the install hint, when rospy is missing
         check_master()  # and before the design is sampled, when no master answers
         self.name, self.cloud_topic, self.frame_id = name, cloud_topic, frame_id
         self.settings = {"register_scan": register_scan, "scan_labels": scan_labels, "reference_labels": reference_labels,
-                         "model": model, "backend": backend, "options": options, "block_stride": block_stride}
+                         "model": model, "backend": backend, "options": options, "block_stride": block_stride,
+                         "design_prior": design_prior}
         self.trajectory = None if trajectory is None else load_trajectory(trajectory)
         self.odom_topic, self.sensor_offset = odom_topic, np.asarray(sensor_offset, np.float64).reshape(3)
         self._path: list[np.ndarray] = []  # sensor positions from the odometry (subsampled)
