@@ -36,9 +36,8 @@ from .reference import Reference
 __all__ = ["DEFAULT_ODDS", "design_prior_labels"]
 
 #: prior odds of the design's classes near a point against any other class, chosen on seeds 9211
-#: and 9212 (not the benchmark's 9201 / 9202) from 10, 30, 100 and 300: worst completion error of a
-#: column 10.0, 8.6, 0.0 and 0.0 pp over five cases, missing-element recall 0.994, 0.994, 0.988 and
-#: 0.988 (above 100 a missing bookcase or board next to a built wall starts to look partial)
+#: and 9212 (not the benchmark's 9201 / 9202) from 10, 30 and 100: worst completion error of a
+#: column 10.0, 8.6 and 0.0 pp over five cases, missing-element recall 0.994, 0.994 and 0.988
 DEFAULT_ODDS = 100.0
 
 
