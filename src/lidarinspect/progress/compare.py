@@ -128,21 +128,20 @@ def _covered(scan_xyz: np.ndarray, scan_labels: np.ndarray | None, scan_el: np.n
     return out
 
 
-def _attributed(scan_xyz: np.ndarray, dist: np.ndarray, nearest: np.ndarray, ref_xyz: np.ndarray, ref_el: np.ndarray,
+def _attributed(scan_xyz: np.ndarray, dist: np.ndarray, nearest: np.ndarray, tree: Any, ref_el: np.ndarray,
                 normals: np.ndarray | None, tol: float, margin: float, k: int = 32, chunk: int = 65536) -> np.ndarray:
     """The element each scan point shows, or -1: its nearest design point's element when that point is within
     ``tol`` and the element's surface is nearer by at least ``margin`` than any other element's. A scan point
     between two elements (a bare reveal where a door lining would be: on the wall's end face and the missing
     lining's outer face at once, ~5 cm from its inner face) shows neither. Surface distances are the distances
     to the tangent planes of the ``k`` nearest design points (with ``normals``; else to the points), so the
-    design's sampling noise does not decide; elements with no design point among those ``k`` are farther."""
-    from scipy.spatial import cKDTree
-
+    design's sampling noise does not decide; elements with no design point among those ``k`` are farther.
+    ``tree``: the design points' cKDTree."""
     el = np.where(dist <= tol, ref_el[nearest], -1)
     near = np.flatnonzero(el >= 0)
     if margin <= 0 or not len(near):
         return el
-    tree = cKDTree(ref_xyz)
+    ref_xyz = tree.data
     kk = min(k, len(ref_xyz))
     for lo in range(0, len(near), chunk):
         rows = near[lo : lo + chunk]
@@ -230,7 +229,8 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
     else:
         seen = np.ones(len(rxyz), bool)
     # deviation: nearest design point of every scan point
-    dist, nearest = cKDTree(rxyz).query(sxyz, workers=-1)
+    tree = cKDTree(rxyz)
+    dist, nearest = tree.query(sxyz, workers=-1)
     dev = dist
     if opt.deviation == "plane" and "normal" in ref.cloud.fields:
         n = np.asarray(ref.cloud.fields["normal"], np.float64)[nearest]
@@ -238,7 +238,7 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
     attributed = dist <= opt.extra_distance
     near_el = np.where(attributed, reid[nearest], -1)
     normals = np.asarray(ref.cloud.fields["normal"], np.float64) if "normal" in ref.cloud.fields else None
-    scan_el = _attributed(sxyz, dist, nearest, rxyz, reid, normals, opt.tolerance, opt.margin)
+    scan_el = _attributed(sxyz, dist, nearest, tree, reid, normals, opt.tolerance, opt.margin)
     how = "geometry" if opt.match == "geometry" else "class"
     covered = _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, how, opt.min_scan_points)
     if opt.match == "hybrid" and slab is not None:  # geometry alone suffices where no other element is near

@@ -60,15 +60,12 @@ def design_prior_labels(scan_xyz: Any, logp: Any, votes: Any, class_ids: Any, re
     column = np.full(256, -1, np.int64)
     column[ids] = np.arange(len(ids))
     mean = lp / np.maximum(v, 1)[:, None]
-    if len(xyz) and len(rlab):
-        d, _ = cKDTree(ref.cloud.points).query(xyz, distance_upper_bound=tolerance, workers=-1)
-        near = np.flatnonzero(np.isfinite(d))
-        cand = np.zeros((len(near), len(ids)), bool)
-        for c in np.unique(rlab):  # every class with a design point that near (not only the nearest few)
-            if column[c] < 0:  # a design class the model does not know cannot be favoured
-                continue
-            dc, _ = cKDTree(ref.cloud.points[rlab == c]).query(xyz[near], distance_upper_bound=tolerance, workers=-1)
+    cand = np.zeros(mean.shape, bool)
+    for c in np.unique(rlab):  # every class with a design point that near (not only the nearest few)
+        if column[c] >= 0 and len(xyz):  # a design class the model does not know cannot be favoured
+            dc, _ = cKDTree(ref.cloud.points[rlab == c]).query(xyz, distance_upper_bound=tolerance, workers=-1)
             cand[:, column[c]] = np.isfinite(dc)
-        mean[near] += np.where(cand, 0.0, -np.log(odds)) * cand.any(1)[:, None]
+    has = cand.any(1)
+    mean[has] += np.where(cand[has], 0.0, -np.log(odds))
     labels = ids[np.argmax(mean, axis=1)] if len(xyz) else np.zeros(0, np.int64)
     return np.where(v > 0, labels, IGNORE).astype(np.uint8)
