@@ -1,7 +1,7 @@
 """Construction-progress accuracy on simulated buildings at known stages (unseen seeds).
 
     python benchmarks/progress_bench.py [--seeds 9201 9202] [--stages 0.35 0.6 0.9] [--rooms 3]
-        [--labels file model prior] [--prior-odds 30] [--match class] [--offset 2.0 10] [--work runs/progress_bench]
+        [--labels file model prior] [--prior-odds 100] [--match class] [--offset 2.0 10] [--work runs/progress_bench]
 
 For every seed × stage: simulate the survey (VLP-16 robot, true poses) and write it as
 `lidarinspect simulate building` does; load the design from its `design.glb` (the mesh route,
@@ -118,11 +118,11 @@ def main() -> None:
                   f"simulate {t_sim:.1f} s; registration error {reg_txt} in {t_reg:.1f} s")
             pred, t_model = None, 0.0
             for how, odds in sources:
-                t2 = time.perf_counter()
-                ran = how != "file" and pred is None
-                if ran:
+                if how != "file" and pred is None:  # one model run serves 'model' and every 'prior'
+                    t2 = time.perf_counter()
                     pred = seg.predict(scan, scene="building")
                     t_model = time.perf_counter() - t2
+                t2 = time.perf_counter()
                 if how == "file":
                     labels = scan.label
                 elif odds is None:
@@ -130,7 +130,7 @@ def main() -> None:
                 else:
                     ids = [c.id for c in seg.load("building")[0].schema.classes]
                     labels = design_prior_labels(scan.points, pred.logp, pred.votes, ids, ref, odds=odds)
-                t_lab = time.perf_counter() - t2 + (t_model if how != "file" and not ran else 0.0)  # with the model's time
+                t_lab = time.perf_counter() - t2 + (t_model if how != "file" else 0.0)  # with the model's time
                 t3 = time.perf_counter()
                 res = compare(scan.points, labels, ref, sensors=sensors, options=CompareOptions(match=args.match))
                 t_cmp = time.perf_counter() - t3
