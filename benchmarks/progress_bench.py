@@ -1,7 +1,8 @@
 """Construction-progress accuracy on simulated buildings at known stages (unseen seeds).
 
     python benchmarks/progress_bench.py [--seeds 9201 9202] [--stages 0.35 0.6 0.9] [--rooms 3]
-        [--labels file model prior] [--prior-odds 100] [--match class] [--offset 2.0 10] [--work runs/progress_bench]
+        [--labels file model prior] [--prior-odds 100] [--match class] [--visibility rays] [--offset 2.0 10]
+        [--work runs/progress_bench]
 
 For every seed × stage: simulate the survey (VLP-16 robot, true poses) and write it as
 `lidarinspect simulate building` does; load the design from its `design.glb` (the mesh route,
@@ -14,10 +15,17 @@ register it back (error printed); then compare the scan with the design once per
   prior   the same model's evidence with the design as a prior (lidarinspect.progress.prior),
           once per --prior-odds value (the model runs once per case for model and prior)
 
+--visibility: 'rays' (default) gives compare each scan point's trajectory row (the scan's
+`scan` field), so the rays that went through a design surface count as seeing it; 'sight'
+uses the line-of-sight test alone (the earlier behaviour).
+
 Truth per element: the share of its reference points below (built fraction × its height)
-— the same area-weighted definition the tool estimates. Prints per case and label source:
-completion error per class (percentage points, estimate − truth), missing-element precision
-and recall, and timings; then a summary over all cases.
+— the same area-weighted definition the tool estimates. Which missing elements the robot could
+have seen at all comes from the simulator (lidarinspect.sim.would_see: the survey's rays cast
+at each unbuilt element, had it been built); fewer than 10 such rays = "unseeable", and the
+right answer for those is "unobserved". Prints per case and label source: completion error per
+class (percentage points, estimate − truth), missing-element precision and recall (over all
+missing elements, and over the seeable ones), and timings; then a summary over all cases.
 """
 
 from __future__ import annotations
@@ -38,8 +46,10 @@ from lidarinspect.progress import (  # noqa: E402
     compare,
     load_reference,
     load_trajectory,
+    point_frames,
     register,
     rigid_transform,
+    trajectory_times,
     transform_error,
 )
 from lidarinspect.progress.prior import DEFAULT_ODDS, design_prior_labels  # noqa: E402
@@ -49,13 +59,17 @@ from lidarinspect.sim.building_survey import (  # noqa: E402
     truth_completion,
     write_building_survey,
 )
+from lidarinspect.sim.would_see import would_see  # noqa: E402
+
+SEEABLE_RAYS = 10  # the comparison's min_scan_points: fewer rays could not build an element either
 
 
-def _score(result, truth: dict[int, dict], tc: dict[int, float]) -> dict:
-    tp = fp = fn = 0
+def _score(result, truth: dict[int, dict], tc: dict[int, float], rays: dict[int, int]) -> dict:
+    tp = fp = fn = fn_unseeable = 0
     for e in result.elements:
         pm, tm = e["status"] == "missing", not truth[e["id"]]["built"]
         tp, fp, fn = tp + (pm and tm), fp + (pm and not tm), fn + (tm and not pm)
+        fn_unseeable += tm and not pm and rays.get(e["id"], 0) < SEEABLE_RAYS
     errs = {}
     for c in result.classes:
         els = [e for e in result.elements if e["class"] == c["class"]]
@@ -64,7 +78,7 @@ def _score(result, truth: dict[int, dict], tc: dict[int, float]) -> dict:
             continue
         true_pct = 100 * sum(e["design_points"] * tc[e["id"]] for e in els) / den
         errs[c["class_name"]] = None if c["completion_pct"] is None else round(c["completion_pct"] - true_pct, 2)
-    return {"tp": tp, "fp": fp, "fn": fn, "errors": errs,
+    return {"tp": tp, "fp": fp, "fn": fn, "fn_unseeable": fn_unseeable, "errors": errs,
             "unobserved": sum(1 for e in result.elements if e["status"] == "unobserved")}
 
 
@@ -76,6 +90,7 @@ def main() -> None:
     ap.add_argument("--labels", nargs="+", default=["file", "model", "prior"], choices=["file", "model", "prior"])
     ap.add_argument("--prior-odds", type=float, nargs="+", default=[DEFAULT_ODDS])
     ap.add_argument("--match", default="class", choices=["class", "geometry"])
+    ap.add_argument("--visibility", default="rays", choices=["rays", "sight"])
     ap.add_argument("--offset", type=float, nargs=2, default=[2.0, 10.0], metavar=("METRES", "DEGREES"))
     ap.add_argument("--work", type=Path, default=Path("runs/progress_bench"))
     args = ap.parse_args()
@@ -86,7 +101,7 @@ def main() -> None:
     offset = rigid_transform(args.offset[1], (args.offset[0], 0.3, 0.1))
     rows = []
     print(f"progress_bench: seeds {args.seeds}, stages {args.stages}, {args.rooms} rooms, labels {args.labels}, "
-          f"match {args.match}, registration offset {args.offset[0]} m + {args.offset[1]}° yaw (+0.3 m y, 0.1 m z)")
+          f"match {args.match}, visibility {args.visibility}, registration offset {args.offset[0]} m + {args.offset[1]}° yaw (+0.3 m y, 0.1 m z)")
     for seed in args.seeds:
         for stage in args.stages:
             folder = args.work / f"s{seed}-{stage}"
@@ -101,6 +116,10 @@ def main() -> None:
             truth = {int(k): v for k, v in survey.truth.items()}
             tc = truth_completion(ref.cloud.points[:, 2], ref.cloud.fields["element_id"], truth)
             sensors = load_trajectory(paths["poses"])
+            frames = point_frames(survey.scan.fields, len(sensors), trajectory_times(paths["poses"]))
+            frames = frames if args.visibility == "rays" else None
+            rays = would_see(survey)
+            unseeable = sorted(k for k, v in rays.items() if not truth[k]["built"] and v < SEEABLE_RAYS)
             scan = survey.scan
             moved = scan.points @ offset[:3, :3].T + offset[:3, 3]
             t1 = time.perf_counter()
@@ -115,7 +134,8 @@ def main() -> None:
             t_reg = time.perf_counter() - t1
             print(f"\nseed {seed} stage {stage}: {len(scan):,} scan points, {len(ref.cloud):,} reference points, "
                   f"{len(truth)} elements ({sum(not t['built'] for t in truth.values())} missing); "
-                  f"simulate {t_sim:.1f} s; registration error {reg_txt} in {t_reg:.1f} s")
+                  f"simulate {t_sim:.1f} s; registration error {reg_txt} in {t_reg:.1f} s; "
+                  f"missing elements the robot could not have seen: {len(unseeable)}")
             pred, t_model = None, 0.0
             for how, odds in sources:
                 if how != "file" and pred is None:  # one model run serves 'model' and every 'prior'
@@ -132,22 +152,24 @@ def main() -> None:
                     labels = design_prior_labels(scan.points, pred.logp, pred.votes, ids, ref, odds=odds)
                 t_lab = time.perf_counter() - t2 + (t_model if how != "file" else 0.0)  # with the model's time
                 t3 = time.perf_counter()
-                res = compare(scan.points, labels, ref, sensors=sensors, options=CompareOptions(match=args.match))
+                res = compare(scan.points, labels, ref, sensors=sensors, frames=frames,
+                              options=CompareOptions(match=args.match))
                 t_cmp = time.perf_counter() - t3
-                s = _score(res, truth, tc)
+                s = _score(res, truth, tc, rays)
                 worst = max((abs(v) for v in s["errors"].values() if v is not None), default=0.0)
                 p = s["tp"] / max(1, s["tp"] + s["fp"])
                 r = s["tp"] / max(1, s["tp"] + s["fn"])
                 errs = ", ".join(f"{k} {v:+.1f}" if v is not None else f"{k} n/a" for k, v in s["errors"].items())
                 print(f"  labels {how:9s}: max |completion error| {worst:5.2f} pp; missing P {p:.3f} R {r:.3f} "
-                      f"(tp {s['tp']} fp {s['fp']} fn {s['fn']}); unobserved {s['unobserved']}; "
+                      f"(tp {s['tp']} fp {s['fp']} fn {s['fn']}, {s['fn_unseeable']} of them unseeable); "
+                      f"unobserved {s['unobserved']}; "
                       f"labels {t_lab:.1f} s, compare {t_cmp:.1f} s")
                 print(f"    per class (pp): {errs}")
                 rows.append({"seed": seed, "stage": stage, "labels": how, "rot_deg": rot, "shift_m": shift, **s})
     print("\nsummary")
     for how, _ in sources:
         sel = [r for r in rows if r["labels"] == how]
-        tp, fp, fn = (sum(r[k] for r in sel) for k in ("tp", "fp", "fn"))
+        tp, fp, fn, fnu = (sum(r[k] for r in sel) for k in ("tp", "fp", "fn", "fn_unseeable"))
         per_class: dict[str, float] = {}
         for r in sel:
             for k, v in r["errors"].items():
@@ -157,7 +179,8 @@ def main() -> None:
         print(f"  labels {how}: worst |completion error| per class over {len(sel)} cases (pp): "
               + ", ".join(f"{k} {v:.2f}" for k, v in per_class.items()))
         print(f"    classes within ±3 pp: {within}/{len(per_class)}; missing elements: precision "
-              f"{tp / max(1, tp + fp):.3f}, recall {tp / max(1, tp + fn):.3f} (tp {tp}, fp {fp}, fn {fn})")
+              f"{tp / max(1, tp + fp):.3f}, recall {tp / max(1, tp + fn):.3f} (tp {tp}, fp {fp}, fn {fn}); "
+              f"recall over the seeable ones {tp / max(1, tp + fn - fnu):.3f} ({fnu} unseeable)")
     regs = [r for r in rows if r["labels"] == sources[0][0]]
     rots = [r["rot_deg"] for r in regs]
     shifts = [r["shift_m"] * 100 for r in regs]

@@ -6,9 +6,16 @@ import pytest
 from _buildings import reference, scan_without, sensors, survey
 from lidarinspect.core.errors import ParameterError, PointCloudError
 from lidarinspect.core.mesh import LabelledMesh
-from lidarinspect.progress import CompareOptions, DesignModel, compare, reference_from_design
+from lidarinspect.progress import (
+    CompareOptions,
+    DesignModel,
+    compare,
+    point_frames,
+    reference_from_design,
+)
 from lidarinspect.sim._building_parts import boxes_mesh
 from lidarinspect.sim.building_survey import truth_completion
+from lidarinspect.sim.vlp16 import VLP16
 
 
 def _truth_completion(ref, truth):
@@ -19,7 +26,7 @@ def _truth_completion(ref, truth):
 def test_element_statuses_match_the_generators_truth(stage):
     sv = survey(stage)
     ref = reference()
-    res = compare(sv.scan.points, sv.scan.label, ref, sensors=sensors(sv))
+    res = compare(sv.scan.points, sv.scan.label, ref, sensors=sensors(sv), frames=sv.scan.fields["scan"])
     truth = sv.truth
     wrong = [(e["id"], e["name"], e["status"], truth[e["id"]]["state"]) for e in res.elements
              if (e["status"] == "missing") != (not truth[e["id"]]["built"])]
@@ -104,3 +111,40 @@ def test_bad_input_is_refused():
         CompareOptions(match="colour")
     with pytest.raises(ParameterError):
         CompareOptions(tolerance=0.1, extra_distance=0.05)
+
+
+def _hidden_chair(built: bool):
+    """A chair against the wall behind a taller-than-it-looks one, seen from straight in front."""
+    floor = boxes_mesh(np.array([[[0, 0, -0.2], [8, 5, 0]]]), 1, 0, "floor")
+    wall = boxes_mesh(np.array([[[0, 5, 0], [8, 5.2, 3]]]), 2, 1, "wall")
+    front = boxes_mesh(np.array([[[3.4, 4.0, 0], [4.1, 4.5, 0.6]]]), 8, 2, "chair in front")
+    behind = boxes_mesh(np.array([[[3.5, 4.6, 0], [4.0, 4.95, 0.7]]]), 8, 3, "chair behind")
+    rows = [{"id": i, "class": c, "name": n} for i, c, n in [(0, 1, "floor"), (1, 2, "wall"), (2, 8, "front"), (3, 8, "behind")]]
+    ref = reference_from_design(DesignModel(LabelledMesh.merge([floor, wall, front, behind]), rows, "room"), spacing=0.02)
+    poses = np.column_stack([np.full(5, 3.75), np.linspace(1.0, 2.0, 5), np.full(5, np.pi / 2)])
+    sensor = VLP16(azimuth_step_deg=0.4)
+    scan = sensor.scan(LabelledMesh.merge([floor, wall, front] + ([behind] if built else [])), poses, merge=True, seed=1)
+    sens = np.column_stack([poses[:, :2], np.full(len(poses), sensor.sensor_to_base()[2, 3])])
+    return ref, scan, sens
+
+
+def test_rays_through_a_hidden_chairs_place_show_it_missing():
+    ref, scan, sens = _hidden_chair(built=False)
+    frames = point_frames(scan.fields, len(sens))
+    assert frames is not None and np.array_equal(frames, scan.fields["scan"])
+    sight = compare(scan.points, scan.label, ref, sensors=sens)
+    rays = compare(scan.points, scan.label, ref, sensors=sens, frames=frames)
+    # line of sight alone: the occupancy around the front chair hides the chair behind it
+    assert sight.element(3)["status"] == "unobserved"
+    # the rays that passed over the front chair and hit the wall went through the missing one
+    assert rays.element(3)["status"] == "missing" and rays.element(3)["observable_points"] >= 20
+    assert [rays.element(i)["status"] for i in (0, 1, 2)] == ["built"] * 3
+    off = compare(scan.points, scan.label, ref, sensors=sens, frames=frames, options=CompareOptions(through_margin=0))
+    assert off.element(3)["status"] == "unobserved"
+    ref, scan, sens = _hidden_chair(built=True)  # built, the same rays end on it: built, not missing
+    res = compare(scan.points, scan.label, ref, sensors=sens, frames=point_frames(scan.fields, len(sens)))
+    assert [res.element(i)["status"] for i in (0, 1, 2, 3)] == ["built"] * 4
+    with pytest.raises(PointCloudError):
+        compare(scan.points, scan.label, ref, sensors=sens, frames=np.zeros(3, np.int64))
+    with pytest.raises(ParameterError):
+        CompareOptions(through_margin=-0.1)

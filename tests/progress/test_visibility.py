@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from lidarinspect.core.errors import ParameterError, ReadError
-from lidarinspect.progress import load_trajectory, observable
+from lidarinspect.progress import (
+    load_trajectory,
+    observable,
+    point_frames,
+    seen_through,
+    trajectory_times,
+)
 from lidarinspect.progress._elements import element_status
 
 
@@ -66,3 +72,35 @@ def test_height_profile_completion():
     gap = (z > 0.5) & (z < 1.0)  # occluded in the middle (a bookcase in front), seen above
     row = element_status(z, cov & ~gap, ~gap, bin_height=0.05)
     assert row["completion"] == pytest.approx(0.6, abs=0.02)
+
+
+def test_rays_through_a_plane_see_it_rays_ending_on_it_or_in_front_do_not():
+    y, z = np.meshgrid(np.arange(-0.5, 0.5, 0.1), np.arange(0.3, 1.3, 0.1))
+    plane = np.column_stack([np.full(y.size, 3.0), y.ravel(), z.ravel()])  # a design surface at x = 3
+    normals = np.tile([-1.0, 0.0, 0.0], (len(plane), 1))
+    sensor = np.array([[0.0, 0.0, 0.8]])
+    u = (plane - sensor) / np.linalg.norm(plane - sensor, axis=1, keepdims=True)
+    hit = np.zeros(len(plane), np.int64)
+    def seen(ends):
+        return seen_through(plane, normals, sensor, ends, hit, radius=0.05, margin=0.1)
+    d3 = np.linalg.norm(plane - sensor, axis=1, keepdims=True)
+    assert seen(sensor + u * (d3 * 5 / 3)).all()  # went on to a wall at x = 5: nothing at x = 3
+    assert not seen(plane + u * 0.01).any()  # ended on the plane (within range noise): it is there
+    assert not seen(sensor + u * (d3 * 2 / 3)).any()  # ended in front: occluded, no evidence
+    grazing = plane + np.array([0.02, 0.3, 0.0])  # ends only 2 cm behind the plane (less than the margin)
+    assert not seen(grazing).any()
+    assert not seen_through(plane, normals, sensor, sensor + u * 5, np.full(len(plane), -1)).any()  # origin unknown
+    with pytest.raises(ParameterError):
+        seen_through(plane, normals, sensor, plane, np.zeros(3, np.int64))
+
+
+def test_point_frames_from_an_index_field_or_timestamps(tmp_path):
+    assert np.array_equal(point_frames({"scan": np.array([0, 2, 1], np.int32)}, 3), [0, 2, 1])
+    assert point_frames({"scan": np.array([0, 5], np.int32)}, 3) is None  # indexes no row of this trajectory
+    times = np.array([0.0, 0.5, 1.0])
+    got = point_frames({"timestamp": np.array([0.05, 0.55, 1.09, -1.0])}, 3, times)
+    assert np.array_equal(got, [0, 1, 2, -1])
+    assert point_frames({"timestamp": np.array([0.1])}, 3) is None  # no times, no match
+    np.savez(tmp_path / "scan.poses.npz", t=times, true=np.zeros((3, 3)))
+    assert np.array_equal(trajectory_times(tmp_path / "scan.poses.npz"), times)
+    assert trajectory_times(tmp_path / "x.csv") is None

@@ -19,7 +19,7 @@ from .reference import (
     save_reference,
 )
 from .register import Registration, register, rigid_transform, transform_error
-from .visibility import load_trajectory, observable
+from .visibility import load_trajectory, observable, point_frames, seen_through, trajectory_times
 
 __all__ = [
     "DesignModel",
@@ -38,7 +38,10 @@ __all__ = [
     "ProgressResult",
     "compare",
     "load_trajectory",
+    "trajectory_times",
+    "point_frames",
     "observable",
+    "seen_through",
     "ProgressRun",
     "run_progress",
 ]

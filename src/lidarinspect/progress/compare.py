@@ -13,7 +13,9 @@ labels (from the scan file, a model, or none for a geometry-only comparison) and
   nearer by ``margin`` than any other element's, so a bare door reveal does not count for the
   missing frame that would line it — and, with ``match='class'``, has the element's class; an
   element with fewer than ``min_scan_points`` such scan points has none), completion and status
-  (:mod:`._elements`), deviation;
+  (:mod:`._elements`; what the robot could see comes from :mod:`.visibility` — line of sight
+  from the trajectory, and, given each scan point's trajectory row, the rays that went through
+  a design surface and hit something ``through_margin`` behind it), deviation;
 * **completion %** per class and overall, area-weighted (design points are area-uniform, so
   point counts are areas); elements that were not observable are left out and reported;
 * **deviation** — per scan point, the distance to the design: ``'c2c'`` (nearest design
@@ -36,7 +38,7 @@ from ..core.schema import IGNORE, S3DIS
 from ._elements import element_status
 from ._extras import extra_objects
 from .reference import Reference
-from .visibility import observable
+from .visibility import observable, seen_through
 
 __all__ = ["CompareOptions", "ProgressResult", "compare"]
 
@@ -58,6 +60,7 @@ class CompareOptions:
     built_above: float = 0.95
     missing_below: float = 0.05
     min_observable: int = 20
+    through_margin: float = 0.1  # a ray that ends this far behind a design point's plane looked through it (0: off)
     analysis_voxel: float = 0.1
     fov_deg: tuple[float, float] = (-15.0, 15.0)
     max_range: float = 100.0
@@ -67,6 +70,8 @@ class CompareOptions:
     def __post_init__(self) -> None:
         if not self.tolerance > 0 or not self.extra_distance >= self.tolerance:
             raise ParameterError(f"need tolerance > 0 and extra_distance >= tolerance, got {self.tolerance}, {self.extra_distance}")
+        if not self.through_margin >= 0:
+            raise ParameterError(f"through_margin must be >= 0 (0: off), got {self.through_margin}")
         if not 0 <= self.margin < self.tolerance or self.min_scan_points < 1:
             raise ParameterError(f"need 0 <= margin < tolerance and min_scan_points >= 1, got {self.margin}, {self.min_scan_points}")
         if self.match not in ("class", "geometry", "hybrid"):
@@ -188,11 +193,17 @@ def _ambiguous(ref_xyz: np.ndarray, ref_el: np.ndarray, tol: float) -> np.ndarra
 
 
 def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_xyz: np.ndarray,
-                opt: CompareOptions) -> np.ndarray:
-    """Observability of one representative per (element, analysis voxel), spread to its points."""
+                opt: CompareOptions, normals: np.ndarray | None = None, frames: np.ndarray | None = None) -> np.ndarray:
+    """Observability of one representative per (element, analysis voxel), spread to its points:
+    line of sight (:func:`.visibility.observable`), then, for those it leaves unseen and where
+    the scan's rays are known, rays that looked through them (:func:`.visibility.seen_through`)."""
     key = np.floor((ref_xyz - ref_xyz.min(0)) / opt.analysis_voxel).astype(np.int64)
     _, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
     seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range)
+    if frames is not None and normals is not None and opt.through_margin > 0:
+        todo = first[~seen]
+        seen[~seen] = seen_through(ref_xyz[todo], normals[todo], sensors, scan_xyz, frames,
+                                   radius=opt.tolerance, margin=opt.through_margin, max_range=opt.max_range)
     return seen[inverse.reshape(-1)]
 
 
@@ -203,12 +214,14 @@ def _stats(v: np.ndarray) -> dict[str, float]:
             "max": round(float(v.max()), 5)}
 
 
-def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = None,
+def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = None, frames: Any = None,
             options: CompareOptions | None = None) -> ProgressResult:
     """Compare a scan (design coordinates) with a reference (see the module doc).
 
     ``sensors``: (m, 3) sensor positions of the survey (:func:`.visibility.load_trajectory`);
-    without them every design point counts as observable.
+    without them every design point counts as observable. ``frames``: (n,) int, the row of
+    ``sensors`` each scan point was measured from (:func:`.visibility.point_frames`; -1 unknown),
+    which lets the scan's own rays show what the robot looked through.
 
     Shapes:
         scan_xyz: (n, 3) float, absolute metres; scan_labels: (n,) int or None
@@ -224,8 +237,13 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
         raise PointCloudError(f"scan_labels has {len(slab)} values for {len(sxyz)} points")
     rxyz, rlab = ref.cloud.points, np.asarray(ref.cloud.label)
     reid = np.asarray(ref.cloud.fields["element_id"], np.int64)
+    normals = np.asarray(ref.cloud.fields["normal"], np.float64) if "normal" in ref.cloud.fields else None
     if sensors is not None:
-        seen = _observable(rxyz, reid, np.asarray(sensors, np.float64).reshape(-1, 3), sxyz, opt)
+        sen = np.asarray(sensors, np.float64).reshape(-1, 3)
+        fr = None if frames is None else np.asarray(frames).reshape(-1)
+        if fr is not None and (len(fr) != len(sxyz) or not np.issubdtype(fr.dtype, np.integer)):
+            raise PointCloudError(f"frames must be {len(sxyz)} integer trajectory rows, got {fr.dtype} ({len(fr)} values)")
+        seen = _observable(rxyz, reid, sen, sxyz, opt, normals, fr)
     else:
         seen = np.ones(len(rxyz), bool)
     # deviation: nearest design point of every scan point
@@ -237,7 +255,6 @@ def compare(scan_xyz: Any, scan_labels: Any, ref: Reference, *, sensors: Any = N
         dev = np.abs(np.einsum("ij,ij->i", sxyz - rxyz[nearest], n))
     attributed = dist <= opt.extra_distance
     near_el = np.where(attributed, reid[nearest], -1)
-    normals = np.asarray(ref.cloud.fields["normal"], np.float64) if "normal" in ref.cloud.fields else None
     scan_el = _attributed(sxyz, dist, nearest, tree, reid, normals, opt.tolerance, opt.margin)
     how = "geometry" if opt.match == "geometry" else "class"
     covered = _covered(sxyz, slab, scan_el, rxyz, rlab, reid, opt.tolerance, how, opt.min_scan_points)

@@ -15,7 +15,7 @@ from .compare import CompareOptions, ProgressResult, compare
 from .prior import DEFAULT_ODDS, design_prior_labels
 from .reference import Reference, load_reference
 from .register import Registration, register
-from .visibility import load_trajectory
+from .visibility import load_trajectory, point_frames, trajectory_times
 
 __all__ = ["ProgressRun", "run_progress", "SCAN_LABELS", "REFERENCE_LABELS"]
 
@@ -85,7 +85,9 @@ def run_progress(
     ``scan``: a path or PointCloud; ``design``: a path (mesh, URDF / SDF, IFC, labelled cloud)
     or a :class:`Reference`. ``trajectory``: sensor positions in scan coordinates (path or
     (m, 3) array), ``'auto'`` (a ``<scan>.poses.npz`` beside the scan, as the simulator
-    writes) or None (no visibility analysis). ``block_stride``: the model's block stride (see
+    writes) or None (no visibility analysis); a ``scan`` / ``frame`` field of the scan, or its
+    timestamps against the trajectory's times, ties each point to its ray's origin
+    (:func:`.visibility.point_frames`) for the ray evidence of what was looked through. ``block_stride``: the model's block stride (see
     :class:`lidarinspect.segment.Segmenter`). ``design_prior``: the prior odds of the design's classes
     near each point when the model labels the scan (:mod:`.prior`; None or 0: the model's labels as they are).
     """
@@ -105,7 +107,8 @@ def run_progress(
         raise ParameterError(f"{scan_path or 'the scan'}: holds no points")
     ref = design if isinstance(design, Reference) else load_reference(design, spacing=spacing, units=units, seed=seed)
     t["load_s"] = time.perf_counter() - t0
-    sensors = _trajectory(trajectory, scan_path)
+    sensors, times = _trajectory(trajectory, scan_path)
+    frames = None if sensors is None else point_frames(cloud.fields, len(sensors), times)
     t1 = time.perf_counter()
     reg = None
     xyz = cloud.points
@@ -130,7 +133,7 @@ def run_progress(
                         ref.source, ref.spacing, ref.unmapped)
     t["segment_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()
-    result = compare(xyz, labels, ref, sensors=sensors, options=options)
+    result = compare(xyz, labels, ref, sensors=sensors, frames=frames, options=options)
     t["compare_s"] = time.perf_counter() - t3
     t["total_s"] = time.perf_counter() - t0
     inputs = {"scan": str(scan_path) if scan_path else (cloud.source or "scan"), "design": ref.source,
@@ -138,21 +141,23 @@ def run_progress(
               "scan_labels": scan_labels, "reference_labels": reference_labels,
               "model": model if scan_labels == "model" or reference_labels == "model" else None,
               "design_prior": float(design_prior) if design_prior and scan_labels == "model" else None,
-              "registered": bool(register_scan), "trajectory": sensors is not None, "unmapped": ref.unmapped}
+              "registered": bool(register_scan), "trajectory": sensors is not None,
+              "ray_origins": frames is not None, "unmapped": ref.unmapped}
     return ProgressRun(result, ref, aligned, labels, reg, inputs, t)
 
 
-def _trajectory(trajectory: Any, scan_path: Path | None) -> np.ndarray | None:
+def _trajectory(trajectory: Any, scan_path: Path | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Sensor positions and, from an ``.npz`` with ``t``, their times (for :func:`point_frames`)."""
     if trajectory is None:
-        return None
+        return None, None
     if isinstance(trajectory, str) and trajectory == "auto":
         if scan_path is None:
-            return None
+            return None, None
         side = scan_path.with_name(scan_path.name.split(".")[0] + ".poses.npz")
-        return load_trajectory(side) if side.is_file() else None
+        return (load_trajectory(side), trajectory_times(side)) if side.is_file() else (None, None)
     if isinstance(trajectory, (str, Path)):
-        return load_trajectory(trajectory)
+        return load_trajectory(trajectory), trajectory_times(trajectory)
     arr = np.asarray(trajectory, np.float64)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise ParameterError(f"trajectory must be an (m, 3) array of sensor positions, got shape {arr.shape}")
-    return arr
+    return arr, None

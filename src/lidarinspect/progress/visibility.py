@@ -1,4 +1,4 @@
-"""Which design surfaces the robot could have seen: field of view, range and line of sight.
+"""Which design surfaces the robot could have seen: field of view, range, line of sight, and rays.
 
 A design point that has no scan point near it is only evidence of absence if the scanner
 looked there. :func:`observable` decides that per point from the sensor positions of the
@@ -8,6 +8,13 @@ occupied voxel of the *scan* (what was built and seen blocks the view; what is m
 not). The occupancy grid is dilated by one voxel so the gaps between far laser rings do not
 let rays leak through walls; the first ``skip`` metres next to the point are not tested (its
 own surface).
+
+The dilation makes that test cautious: a surface just behind or beside a built one (a chair
+behind a chair, furniture against a wall, the floor under a seat) stays "not observable".
+Where each scan point's sensor position is known (:func:`point_frames`: a ``scan`` / ``frame``
+index field, or timestamps against the trajectory's times), :func:`seen_through` adds the
+direct evidence the laser gives: a ray that crossed a design surface's plane close to a point
+and hit something well behind it looked through that point.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import numpy as np
 
 from ..core.errors import ParameterError, ReadError
 
-__all__ = ["load_trajectory", "observable"]
+__all__ = ["load_trajectory", "trajectory_times", "point_frames", "observable", "seen_through"]
 
 
 def load_trajectory(path: Any, origin: Any = None) -> np.ndarray:
@@ -61,6 +68,44 @@ def load_trajectory(path: Any, origin: Any = None) -> np.ndarray:
     if pos.ndim != 2 or pos.shape[1] < 3 or not len(pos) or not np.all(np.isfinite(pos[:, :3])):
         raise ReadError(f"a trajectory needs rows of finite x, y, z; got shape {pos.shape}", p)
     return np.ascontiguousarray(pos[:, :3])
+
+
+
+def trajectory_times(path: Any) -> np.ndarray | None:
+    """The time of each row of :func:`load_trajectory` (an ``.npz`` array ``t``), or None."""
+    p = Path(path)
+    if p.suffix.lower() != ".npz" or not p.is_file():
+        return None
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            return np.asarray(z["t"], np.float64).reshape(-1) if "t" in z.files else None
+    except (OSError, ValueError) as exc:
+        raise ReadError(f"cannot read the trajectory: {exc}", p) from None
+
+
+def point_frames(fields: dict[str, Any], n_sensors: int, times: np.ndarray | None = None) -> np.ndarray | None:
+    """The trajectory row each scan point was measured from, or None when that is not known.
+
+    From an integer field ``scan`` or ``frame`` that indexes the trajectory (every value in
+    [0, ``n_sensors``)), else from a ``timestamp`` / ``gps_time`` field and the trajectory's
+    ``times`` (the last row at or before each point's time; points before the first row: -1).
+    """
+    for name in ("scan", "frame"):
+        v = fields.get(name)
+        if v is not None and np.issubdtype(np.asarray(v).dtype, np.integer) and len(v):
+            v = np.asarray(v, np.int64)
+            if v.min() >= 0 and v.max() < n_sensors:
+                return v
+    if times is None or len(times) != n_sensors or n_sensors < 1:
+        return None
+    for name in ("timestamp", "gps_time"):
+        v = fields.get(name)
+        if v is not None and len(v):
+            t = np.asarray(v, np.float64).reshape(-1)
+            if not np.all(np.diff(times) >= 0) or not np.all(np.isfinite(t)):
+                return None
+            return np.searchsorted(times, t, side="right").astype(np.int64) - 1
+    return None
 
 
 def _grid(occupied: np.ndarray, lo: np.ndarray, hi: np.ndarray, voxel: float, dilate: bool) -> np.ndarray:
@@ -146,3 +191,68 @@ def _free(p: np.ndarray, v: np.ndarray, length: np.ndarray, grid: np.ndarray, lo
         hit = grid[idx[..., 0], idx[..., 1], idx[..., 2]] & inside
         free[live[hit.any(axis=1)]] = False
     return free
+
+
+
+def seen_through(
+    points: np.ndarray, normals: np.ndarray, sensors: np.ndarray, scan_xyz: np.ndarray, frame: np.ndarray, *,
+    radius: float = 0.05, margin: float = 0.1, k: int = 8, max_range: float = 100.0,
+) -> np.ndarray:
+    """Whether some laser ray of the scan crossed each point's tangent plane within ``radius``
+    of it and ended at least ``margin`` behind that plane: the scanner looked through the
+    point, so no surface stands there. A ray that ends *on* the plane (the surface is built)
+    or in front of it (something occludes it) is no such evidence, nor is a ray grazing it.
+
+    ``frame``: for each scan point, the row of ``sensors`` it was measured from (-1: unknown).
+
+    Shapes:
+        points, normals: (n, 3) float; sensors: (m, 3) float; scan_xyz: (s, 3) float; frame: (s,) int
+        return: (n,) bool
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+    sen = np.asarray(sensors, np.float64).reshape(-1, 3)
+    xyz = np.asarray(scan_xyz, np.float64).reshape(-1, 3)
+    fr = np.asarray(frame, np.int64).reshape(-1)
+    if len(fr) != len(xyz) or len(nrm) != len(pts):
+        raise ParameterError(f"frame has {len(fr)} values for {len(xyz)} scan points, normals {len(nrm)} for {len(pts)} points")
+    out = np.zeros(len(pts), bool)
+    order = np.argsort(fr, kind="stable")
+    ids, starts = np.unique(fr[order], return_index=True)
+    ends = np.append(starts[1:], len(order))
+    for f, a, b in zip(ids.tolist(), starts.tolist(), ends.tolist(), strict=True):
+        if not 0 <= f < len(sen):
+            continue
+        o = sen[f]
+        rays = xyz[order[a:b]] - o
+        length = np.linalg.norm(rays, axis=1)
+        rays, length = rays[length > 1e-6], length[length > 1e-6]
+        todo = np.flatnonzero(~out)
+        if not len(todo) or not len(rays):
+            continue
+        w = pts[todo] - o
+        dp = np.linalg.norm(w, axis=1)
+        el = np.arcsin(np.clip(rays[:, 2] / length, -1, 1))
+        el_p = np.arcsin(np.clip(w[:, 2] / np.maximum(dp, 1e-9), -1, 1))
+        slack = 2 * radius / np.maximum(dp, 1e-9)  # no ray of this frame comes near points outside its elevations
+        near = ((dp > margin) & (dp <= min(max_range, float(length.max()) - margin))
+                & (el_p >= el.min() - slack) & (el_p <= el.max() + slack))
+        todo, w, dp = todo[near], w[near], dp[near]
+        if not len(todo):
+            continue
+        u = rays / length[:, None]
+        kk = min(k, len(rays))
+        ang, j = cKDTree(u).query(w / dp[:, None], k=kk)
+        ang, j = ang.reshape(len(todo), kk), j.reshape(len(todo), kk)
+        cand = ang * dp[:, None] <= 2 * radius
+        n = nrm[todo][:, None, :]
+        cos = np.einsum("nkc,nkc->nk", np.broadcast_to(n, (len(todo), kk, 3)), u[j])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.einsum("nc,nc->n", nrm[todo], w)[:, None] / cos  # ray parameter where it crosses the plane
+            cross = o + u[j] * t[..., None] - pts[todo][:, None, :]
+            hit = (cand & (t > 0) & (np.linalg.norm(cross, axis=2) <= radius)
+                   & ((length[j] - t) * np.abs(cos) >= margin))
+        out[todo[hit.any(axis=1)]] = True
+    return out
