@@ -49,6 +49,7 @@ from lidarinspect.progress import (  # noqa: E402
     point_frames,
     register,
     rigid_transform,
+    structure_mask,
     trajectory_times,
     transform_error,
 )
@@ -126,7 +127,8 @@ def main() -> None:
             try:
                 moved_sensors = sensors @ offset[:3, :3].T + offset[:3, 3]
                 reg = register(moved, ref.cloud.points, sensors=moved_sensors,
-                               design_normals=ref.cloud.fields["normal"].astype(np.float64))
+                               design_normals=ref.cloud.fields["normal"].astype(np.float64),
+                               fine_design=structure_mask(ref.cloud.label))
                 rot, shift = transform_error(reg.transform, np.linalg.inv(offset))
                 reg_txt = f"{rot:.3f}°, {shift * 100:.2f} cm (fitness {reg.fitness:.3f})"
             except Exception as exc:  # noqa: BLE001 - a benchmark reports every failure and goes on

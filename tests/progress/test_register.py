@@ -3,17 +3,22 @@
 import numpy as np
 import pytest
 
-from _buildings import reference, sensors, survey
+from _buildings import design_model, reference, sensors, survey
 from lidarinspect.core.errors import ParameterError, RegistrationError
 from lidarinspect.core.mesh import LabelledMesh
+from lidarinspect.core.schema import S3DIS
 from lidarinspect.progress import (
+    STRUCTURE,
     DesignModel,
     reference_from_design,
     register,
     rigid_transform,
+    structure_mask,
     transform_error,
 )
 from lidarinspect.sim._building_parts import boxes_mesh
+from lidarinspect.sim.building_survey import simulate_building_survey
+from lidarinspect.sim.vlp16 import VLP16
 
 
 def test_recovers_a_known_offset_of_2m_and_10_degrees():
@@ -63,3 +68,23 @@ def test_bad_arrays_are_refused():
         register(np.zeros((5, 3)), np.zeros((100, 3)))
     with pytest.raises(ParameterError):
         register(np.zeros((100, 2)), np.zeros((100, 3)))
+
+
+def test_a_one_room_building_is_fitted_to_its_structure_not_its_missing_furniture():
+    # seed 9203, 1 room, stage 0.5: matching every design point at the last ICP level left 0.371°
+    sv = simulate_building_survey(9203, 0.5, 1, sensor=VLP16(azimuth_step_deg=0.4), design_spacing=0.03)
+    ref = reference_from_design(design_model(sv.building), spacing=0.03)
+    offset = rigid_transform(10.0, (2.0, 0.3, 0.1))
+    moved = sv.scan.points @ offset[:3, :3].T + offset[:3, 3]
+    traj = sensors(sv) @ offset[:3, :3].T + offset[:3, 3]
+    keep = structure_mask(ref.cloud.label)
+    names = {S3DIS.name_of(int(c)) for c in np.unique(np.asarray(ref.cloud.label)[keep])}
+    assert names <= set(STRUCTURE) and {"wall", "floor"} <= names and not keep.all()
+    kw = {"sensors": traj, "design_normals": ref.cloud.fields["normal"].astype(float)}
+    reg = register(moved, ref.cloud.points, fine_design=keep, **kw)
+    rot, shift = transform_error(reg.transform, np.linalg.inv(offset))
+    assert rot <= 0.1 and shift <= 0.01, (rot, shift)
+    assert reg.fitness > 0.95  # still scored against every design point
+    assert structure_mask(np.full(500, 8)) is None  # no structure to speak of: match everything
+    with pytest.raises(ParameterError):
+        register(moved, ref.cloud.points, fine_design=keep[:10], **kw)

@@ -18,7 +18,14 @@ from .reference import (
     sample_mesh,
     save_reference,
 )
-from .register import Registration, register, rigid_transform, transform_error
+from .register import (
+    STRUCTURE,
+    Registration,
+    register,
+    rigid_transform,
+    structure_mask,
+    transform_error,
+)
 from .visibility import load_trajectory, observable, point_frames, seen_through, trajectory_times
 
 __all__ = [
@@ -34,6 +41,8 @@ __all__ = [
     "register",
     "rigid_transform",
     "transform_error",
+    "structure_mask",
+    "STRUCTURE",
     "CompareOptions",
     "ProgressResult",
     "compare",

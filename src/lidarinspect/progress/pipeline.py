@@ -14,7 +14,7 @@ from ..core.pointcloud import PointCloud
 from .compare import CompareOptions, ProgressResult, compare
 from .prior import DEFAULT_ODDS, design_prior_labels
 from .reference import Reference, load_reference
-from .register import Registration, register
+from .register import Registration, register, structure_mask
 from .visibility import load_trajectory, point_frames, trajectory_times
 
 __all__ = ["ProgressRun", "run_progress", "SCAN_LABELS", "REFERENCE_LABELS"]
@@ -115,7 +115,8 @@ def run_progress(
     if register_scan:
         normals = ref.cloud.fields.get("normal")
         reg = register(xyz, ref.cloud.points, voxel=voxel, init=init, seed=seed, sensors=sensors,
-                       design_normals=None if normals is None else np.asarray(normals, np.float64))
+                       design_normals=None if normals is None else np.asarray(normals, np.float64),
+                       fine_design=structure_mask(ref.cloud.label))
         xyz = reg.apply(xyz)
         if sensors is not None:
             sensors = reg.apply(sensors)

@@ -21,7 +21,10 @@ import numpy as np
 from ..core.errors import MissingDependency, ParameterError, RegistrationError
 from ._coarse import manhattan_candidates
 
-__all__ = ["Registration", "register", "rigid_transform", "transform_error"]
+__all__ = ["Registration", "register", "rigid_transform", "transform_error", "structure_mask", "STRUCTURE"]
+
+# what a site does not move: the last ICP level matches these (see register's fine_design)
+STRUCTURE = ("ceiling", "floor", "wall", "beam", "column")
 
 
 @dataclass
@@ -102,7 +105,7 @@ def register(
     scan_xyz: np.ndarray, design_xyz: np.ndarray, *, voxel: float = 0.1, fine_voxel: float = 0.03,
     min_fitness: float = 0.5, tries: int = 2, seed: int = 0, init: np.ndarray | None = None,
     manhattan: bool = True, ambiguity: float = 0.005, design_normals: np.ndarray | None = None,
-    sensors: np.ndarray | None = None,
+    sensors: np.ndarray | None = None, fine_design: np.ndarray | None = None,
 ) -> Registration:
     """Align ``scan_xyz`` to ``design_xyz`` (both absolute metres).
 
@@ -118,6 +121,10 @@ def register(
     sensor positions, scan coordinates): ICP then only matches design points whose face looks
     towards the nearest sensor under the candidate pose — the inside face of a wall, not its
     outside face one wall thickness away, which would fit the scan just as well.
+    ``fine_design`` (m,) bool: the design points the last ICP level matches (e.g. the structure:
+    walls, floors, columns — not furniture, which may be missing or moved and then pulls a small
+    building's fit off by tenths of a degree); the global search and the candidates' scores use
+    every design point (furniture breaks a symmetric shell's ambiguity).
 
     Shapes:
         scan_xyz: (n, 3) float; design_xyz: (m, 3) float
@@ -140,6 +147,13 @@ def register(
     mid = max(fine_voxel, voxel / 2)
     pyramid = {v: (_cloud(o3d, scan_xyz - centre, v, None), _cloud(o3d, design_xyz - centre, v, 3 * v, nrm))
                for v in sorted({mid, fine_voxel}, reverse=True)}
+    final = pyramid[fine_voxel]
+    if fine_design is not None:
+        keep = np.asarray(fine_design, bool).reshape(-1)
+        if len(keep) != len(design_xyz) or keep.sum() < 10:
+            raise ParameterError(f"fine_design must be {len(design_xyz)} booleans selecting >= 10 design points")
+        final = (final[0], _cloud(o3d, design_xyz[keep] - centre, fine_voxel, 3 * fine_voxel,
+                                  None if nrm is None else nrm[keep]))
     sen = None if sensors is None or nrm is None else _check(sensors, "sensors", 1) - centre
     shift = np.eye(4)
     shift[:3, 3] = centre
@@ -163,8 +177,8 @@ def register(
                                             np.asarray(dst_c.points), np.asarray(dst_c.normals), voxel):
                 starts.append((t_m, float("nan")))
 
-    def icp(t: np.ndarray, v: float, dist: float) -> tuple[np.ndarray, float, float]:
-        s, d = pyramid[v]
+    def icp(t: np.ndarray, v: float, dist: float, last: bool = False) -> tuple[np.ndarray, float, float]:
+        s, d = final if last else pyramid[v]
         if sen is not None:
             d = d.select_by_index(_facing(np.asarray(d.points), np.asarray(d.normals), sen @ t[:3, :3].T + t[:3, 3]))
         res = reg.registration_icp(s, d, dist, t, reg.TransformationEstimationPointToPlane(),
@@ -188,7 +202,13 @@ def register(
             f"registration is ambiguous: {len(rivals) + 1} different poses fit the design equally well (fitness "
             f"{best[0]:.3f} vs {max(c['fitness'] for c in rivals):.3f}); the built part looks symmetric. Give a rough "
             "initial pose (--init x,y,z,yaw_deg) or use --no-register if the scan is in design coordinates")
-    t, fit, rmse = icp(best[2], fine_voxel, 2.5 * fine_voxel)
+    t, fit, rmse = icp(best[2], fine_voxel, 2.5 * fine_voxel, last=True)
+    if fine_design is not None:  # the fitness stays measured against every (facing) design point
+        s_f, d_f = pyramid[fine_voxel]
+        if sen is not None:
+            d_f = d_f.select_by_index(_facing(np.asarray(d_f.points), np.asarray(d_f.normals), sen @ t[:3, :3].T + t[:3, 3]))
+        ev = reg.evaluate_registration(s_f, d_f, 2.5 * fine_voxel, t)
+        fit, rmse = float(ev.fitness), float(ev.inlier_rmse)
     best = (fit, rmse, t, best[3])
     fit, rmse, t, coarse = best
     if not fit >= min_fitness:
@@ -199,6 +219,20 @@ def register(
             "already in design coordinates")
     full = shift @ t @ np.linalg.inv(shift)
     return Registration(full, fit, rmse, coarse, candidates=candidates, seconds=time.perf_counter() - t0)
+
+
+def structure_mask(labels: Any) -> np.ndarray | None:
+    """Design points of the :data:`STRUCTURE` classes (S3DIS labels), or None when fewer than 1,000
+    of them (a design without structure: match everything).
+
+    Shapes:
+        labels: (m,) int → (m,) bool
+    """
+    from ..core.schema import S3DIS
+
+    ids = [S3DIS.id_of(n) for n in STRUCTURE]
+    keep = np.isin(np.asarray(labels).reshape(-1), ids)
+    return keep if keep.sum() >= 1000 else None
 
 
 def _check(xyz: Any, name: str, min_rows: int = 10) -> np.ndarray:
