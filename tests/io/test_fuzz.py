@@ -95,3 +95,23 @@ def test_random_clouds_round_trip(fmt, xyz, base, seed):
         assert np.abs(back.points - cloud.points).max() <= 1e-3
         assert np.array_equal(back.fields["label"], cloud.fields["label"])
         assert np.array_equal(back.fields["element_id"].astype(np.int64), cloud.fields["element_id"].astype(np.int64))
+
+
+@pytest.mark.parametrize("what", ["chunk count", "chunk size", "item size"])
+def test_laz_damage_that_would_make_lazrs_allocate_gigabytes_is_refused_first(what, tmp_path):
+    # each of these aborted the whole process (a failed 51-112 GB allocation in lazrs) before the checks
+    good = bytearray(_VALID.setdefault("laz", _valid_bytes("laz")))
+    point_offset = int.from_bytes(good[96:100], "little")
+    table = int.from_bytes(good[point_offset : point_offset + 8], "little")
+    vlr = good.find(b"laszip encoded") - 2 + 54  # the laszip VLR's data
+    if what == "chunk count":
+        good[table + 4 : table + 8] = (3_187_671_041).to_bytes(4, "little")
+    elif what == "chunk size":
+        good[vlr + 12 : vlr + 16] = (3_204_498_256).to_bytes(4, "little")
+    else:
+        good[vlr + 36 : vlr + 38] = (60_000).to_bytes(2, "little")  # the first item's size
+    path = tmp_path / "damaged.laz"
+    path.write_bytes(bytes(good))
+    with pytest.raises(LidarInspectError, match="damaged LAZ"):
+        io.read(path)
+    assert len(io.read(pyio.BytesIO(_VALID["laz"]), "laz")) == 40  # the intact file still reads

@@ -7,7 +7,7 @@ from typing import Any
 
 from ..core.errors import ReadError
 
-__all__ = ["check_header", "check_layout"]
+__all__ = ["check_header", "check_layout", "check_laz_chunks"]
 
 
 def check_layout(block: bytes, fh: Any, name: str) -> None:
@@ -42,3 +42,67 @@ def check_header(header: Any, name: str, size: int | None) -> None:
                 "re-export or re-download the file",
                 name,
             )
+
+
+def check_laz_chunks(block: bytes, fh: Any, name: str) -> None:
+    """Refuse a LAZ file whose chunk table cannot be right, before lazrs reads it: a damaged chunk
+    count makes lazrs allocate that many entries and abort the process when the allocation fails.
+    ``block``: the header's bytes (the first 375, or all the file has); ``fh`` is left where it was."""
+    if not block[104] & 0x80 or not getattr(fh, "seekable", lambda: False)():  # not compressed, or a pipe
+        return
+    here = fh.tell()
+    try:
+        header_size = int.from_bytes(block[94:96], "little")
+        point_offset = int.from_bytes(block[96:100], "little")
+        n_vlrs = int.from_bytes(block[100:104], "little")
+        count = int.from_bytes(block[107:111], "little")
+        if block[25] >= 4 and len(block) >= 255:  # LAS 1.4: the 64-bit count
+            count = max(count, int.from_bytes(block[247:255], "little"))
+        chunk = None
+        pos = here + header_size
+        for _ in range(n_vlrs):
+            fh.seek(pos)
+            vlr = fh.read(54)
+            if len(vlr) < 54:
+                return
+            length = int.from_bytes(vlr[20:22], "little")
+            if vlr[2:18].rstrip(b"\0") == b"laszip encoded" and int.from_bytes(vlr[18:20], "little") == 22204:
+                data = fh.read(length)
+                chunk = int.from_bytes(data[12:16], "little") if len(data) >= 16 else None
+                _check_laszip_vlr(data, int.from_bytes(block[105:107], "little"), name)
+            pos += 54 + length
+        fh.seek(here + point_offset)
+        raw = fh.read(8)
+        size = fh.seek(0, 2) - here
+        table = int.from_bytes(raw, "little", signed=True) if len(raw) == 8 else -1
+        if table < 0 or table + 8 > size:  # no table (a streamed writer's -1): lazrs reads chunk by chunk
+            return
+        fh.seek(here + table)
+        version, n_chunks = int.from_bytes(fh.read(4), "little"), int.from_bytes(fh.read(4), "little")
+    finally:
+        fh.seek(here)
+    most = count if chunk in (None, 0, 0xFFFFFFFF) else -(-count // chunk)
+    if version != 0 or n_chunks > max(1, most) + 1 or n_chunks > size:
+        raise ReadError(f"damaged LAZ chunk table: {n_chunks:,} chunks (version {version}) for {count:,} points"
+                        + (f" in chunks of {chunk:,}" if chunk not in (None, 0, 0xFFFFFFFF) else "")
+                        + "; the file is corrupt — re-export or re-download it", name)
+
+
+_MAX_CHUNK_BYTES = 1 << 31  # lazrs allocates a whole chunk; a bigger one is damage, not data
+
+
+def _check_laszip_vlr(data: bytes, record_length: int, name: str) -> None:
+    if len(data) < 34:
+        raise ReadError(f"damaged LAZ: the laszip VLR has {len(data)} bytes, it needs at least 34", name)
+    chunk = int.from_bytes(data[12:16], "little")
+    n_items = int.from_bytes(data[32:34], "little")
+    items = [data[34 + 6 * k : 40 + 6 * k] for k in range(n_items)]
+    if len(data) < 34 + 6 * n_items:
+        raise ReadError(f"damaged LAZ: the laszip VLR lists {n_items} items in {len(data)} bytes", name)
+    item_size = sum(int.from_bytes(it[2:4], "little") for it in items)
+    if item_size != record_length:
+        raise ReadError(f"damaged LAZ: the laszip VLR's items make {item_size}-byte points, the header says "
+                        f"{record_length}; the file is corrupt", name)
+    if chunk != 0xFFFFFFFF and chunk * max(item_size, 1) > _MAX_CHUNK_BYTES:
+        raise ReadError(f"damaged LAZ: chunks of {chunk:,} points ({chunk * item_size / 2**30:.1f} GiB) cannot be "
+                        "right; the file is corrupt — re-export or re-download it", name)

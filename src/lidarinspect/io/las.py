@@ -33,7 +33,7 @@ from ..core._atomic import atomic_path
 from ..core.errors import ParameterError, ReadError, WriteError
 from ..core.pointcloud import PointCloud, auto_offset
 from ..core.schema import get_schema
-from ._las_checks import check_header, check_layout
+from ._las_checks import check_header, check_layout, check_laz_chunks
 from ._source import is_stream, open_binary, source_name
 
 __all__ = ["read_las", "iter_las", "write_las", "write_laz", "LasChunkWriter", "DEFAULT_SCALE"]
@@ -169,9 +169,10 @@ def _open(fh: Any, name: str) -> Any:
     head = fh.read(4)
     if head != b"LASF":
         raise ReadError(f"not a LAS/LAZ file: expected magic 'LASF', found {head!r}", name)
-    rest = fh.read(227 - 4)
+    rest = fh.read(375 - 4)
     fh.seek(-4 - len(rest), 1)
     check_layout(head + rest, fh, name)
+    check_laz_chunks(head + rest, fh, name)
     try:
         return laspy.open(fh, mode="r", closefd=False)
     except _errors() as exc:
@@ -227,6 +228,10 @@ def iter_las(
                 raise ReadError(f"corrupt point data: {exc}", name) from None
             except (ValueError, EOFError, OSError) as exc:
                 raise ReadError(f"corrupt or truncated point data ({exc})", name) from None
+            except BaseException as exc:  # lazrs turns a Rust panic into pyo3's PanicException (a BaseException)
+                if type(exc).__name__ != "PanicException":
+                    raise
+                raise ReadError(f"corrupt compressed point data (the LAZ decoder gave up: {exc})", name) from None
 
 
 def _finish(cloud: PointCloud, schema: Any, name: str) -> PointCloud:
