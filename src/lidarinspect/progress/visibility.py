@@ -70,7 +70,6 @@ def load_trajectory(path: Any, origin: Any = None) -> np.ndarray:
     return np.ascontiguousarray(pos[:, :3])
 
 
-
 def trajectory_times(path: Any) -> np.ndarray | None:
     """The time of each row of :func:`load_trajectory` (an ``.npz`` array ``t``), or None."""
     p = Path(path)
