@@ -96,10 +96,9 @@ def _check_laszip_vlr(data: bytes, record_length: int, name: str) -> None:
         raise ReadError(f"damaged LAZ: the laszip VLR has {len(data)} bytes, it needs at least 34", name)
     chunk = int.from_bytes(data[12:16], "little")
     n_items = int.from_bytes(data[32:34], "little")
-    items = [data[34 + 6 * k : 40 + 6 * k] for k in range(n_items)]
     if len(data) < 34 + 6 * n_items:
         raise ReadError(f"damaged LAZ: the laszip VLR lists {n_items} items in {len(data)} bytes", name)
-    item_size = sum(int.from_bytes(it[2:4], "little") for it in items)
+    item_size = sum(int.from_bytes(data[36 + 6 * k : 38 + 6 * k], "little") for k in range(n_items))
     if item_size != record_length:
         raise ReadError(f"damaged LAZ: the laszip VLR's items make {item_size}-byte points, the header says "
                         f"{record_length}; the file is corrupt", name)

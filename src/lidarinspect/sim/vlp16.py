@@ -134,6 +134,16 @@ class VLP16:
         dt = col / (n * self.rate_hz) + laser * _FIRING_US * 1e-6
         return {"dirs": dirs, "ring": ring, "laser": laser, "dt": dt}
 
+    def world_rays(self, poses: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Origins and unit directions, building frame, of every ray of one revolution per robot
+        pose, in :meth:`scan`'s order (pose-major, then :meth:`rays`).
+
+        Shapes:
+            poses: (S, 3) = (x, y, yaw) → origins, directions: (S · rays_per_scan, 3)
+        """
+        world = pose_matrices(np.asarray(poses, np.float64).reshape(-1, 3)) @ self.sensor_to_base()
+        return _world_rays(world, self.rays()["dirs"])
+
     # -- scanning ---------------------------------------------------------------------------
     def scan(
         self,
@@ -175,8 +185,7 @@ class VLP16:
         out: list[PointCloud] = []
         for s0 in range(0, len(p), per):
             m = world[s0 : s0 + per]
-            d = np.einsum("sij,nj->sni", m[:, :3, :3], r["dirs"]).reshape(-1, 3)
-            o = np.repeat(m[:, :3, 3], len(r["dirs"]), axis=0)
+            o, d = _world_rays(m, r["dirs"])
             hits = caster.cast(o, d)
             dist = hits.distance
             with np.errstate(invalid="ignore"):
@@ -206,6 +215,12 @@ class VLP16:
 
     def to_dict(self) -> dict[str, Any]:
         return {"model": "VLP-16", **{k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}}
+
+
+def _world_rays(world: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rays of sensor frames ``world`` (S, 4, 4) with sensor-frame ``dirs`` (N, 3): (S·N, 3) each."""
+    d = np.einsum("sij,nj->sni", world[:, :3, :3], dirs).reshape(-1, 3)
+    return np.repeat(world[:, :3, 3], len(dirs), axis=0), d
 
 
 def to_world(scans: list[PointCloud], poses: np.ndarray, mount: np.ndarray, sensor: dict | None = None) -> PointCloud:

@@ -4,20 +4,18 @@ A progress comparison can only call an element missing if the scanner looked whe
 stand. For a simulated survey that is known exactly: cast the survey's rays (same poses,
 same sensor, no noise) once against the as-built scene and once against each unbuilt
 element alone; a ray "would see" the element when it reaches the element's surface before
-the as-built scene and within the sensor's range. An element that would take fewer than
-``min_hits`` rays cannot be told apart from one the robot never looked at — the honest
-answer for it is *unobserved*, and benchmarks score it as such.
+the as-built scene and within the sensor's range. An element that would take only a handful
+of rays cannot be told apart from one the robot never looked at — the honest answer for it
+is *unobserved*, and ``benchmarks/progress_bench.py`` scores it so (fewer than 10 rays).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from ..core.errors import ParameterError
 from .raycast import Raycaster
-from .vlp16 import VLP16, pose_matrices
+from .vlp16 import VLP16
 
 __all__ = ["would_see"]
 
@@ -34,10 +32,7 @@ def would_see(survey: Any, sensor: VLP16 | None = None, *, backend: str = "embre
         if not hasattr(survey, attr):
             raise ParameterError(f"would_see needs a BuildingSurvey; {type(survey).__name__} has no {attr!r}")
     sensor = sensor if sensor is not None else VLP16()
-    r = sensor.rays()
-    world = pose_matrices(np.asarray(survey.poses["true"], np.float64)) @ sensor.sensor_to_base()
-    d = np.einsum("sij,nj->sni", world[:, :3, :3], r["dirs"]).reshape(-1, 3)
-    o = np.repeat(world[:, :3, 3], len(r["dirs"]), axis=0)
+    o, d = sensor.world_rays(survey.poses["true"])
     built = Raycaster(survey.as_built.mesh, backend).cast(o, d).distance
     todo = [e for e in survey.building.elements if survey.truth[e.id]["fraction"] < 1]
     out: dict[int, int] = {}
