@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from _buildings import reference, scan_without, sensors, survey
+from _buildings import design_model, reference, scan_without, sensors, survey
 from lidarinspect.core.errors import ParameterError, PointCloudError
 from lidarinspect.core.mesh import LabelledMesh
 from lidarinspect.progress import (
@@ -14,7 +14,7 @@ from lidarinspect.progress import (
     reference_from_design,
 )
 from lidarinspect.sim._building_parts import boxes_mesh
-from lidarinspect.sim.building_survey import truth_completion
+from lidarinspect.sim.building_survey import simulate_building_survey, truth_completion
 from lidarinspect.sim.vlp16 import VLP16
 
 
@@ -148,3 +148,19 @@ def test_rays_through_a_hidden_chairs_place_show_it_missing():
         compare(scan.points, scan.label, ref, sensors=sens, frames=np.zeros(3, np.int64))
     with pytest.raises(ParameterError):
         CompareOptions(through_margin=-0.1)
+
+
+def test_corner_columns_seen_through_windows_are_not_cut_short():
+    """A 1-room building's corner columns stand out of the walls by 5 cm. Through missing windows
+    the line of sight reaches their outer faces, which face away from every sensor position: no
+    ray can land there, so those faces are no evidence of a column's missing top."""
+    sv = simulate_building_survey(9204, 0.35, 1)
+    ref = reference_from_design(design_model(sv.building), spacing=0.03)
+    frames = np.asarray(sv.scan.fields["scan"])
+    sens = sensors(sv)
+    res = compare(sv.scan.points, sv.scan.label, ref, sensors=sens, frames=frames)
+    cols = [e["status"] for e in res.elements if e["class_name"] == "column"]
+    assert "built" in cols and set(cols) <= {"built", "unobserved"}, cols  # all four are complete
+    back = compare(sv.scan.points, sv.scan.label, ref, sensors=sens, frames=frames,
+                   options=CompareOptions(front_only=False))  # the outer faces count as seen, and empty
+    assert {"partial", "missing"} & {e["status"] for e in back.elements if e["class_name"] == "column"}

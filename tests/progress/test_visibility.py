@@ -35,6 +35,18 @@ def test_a_wall_hides_what_is_behind_it_and_the_field_of_view_limits_the_height(
         observable(far, np.empty((0, 3)), near)
 
 
+def test_a_surface_is_seen_only_from_in_front_of_it():
+    wall = _wall(3.0)
+    sensor = np.array([[0.0, 0.0, 0.8]])
+    facing = np.tile([-1.0, 0.0, 0.0], (len(wall), 1))  # the face towards the sensor
+    free = observable(wall, sensor, np.empty((0, 3)))
+    assert free.sum() > 100
+    assert np.array_equal(observable(wall, sensor, np.empty((0, 3)), normals=facing), free)
+    assert not observable(wall, sensor, np.empty((0, 3)), normals=-facing).any()  # its back face: never
+    with pytest.raises(ParameterError):
+        observable(wall, sensor, np.empty((0, 3)), normals=facing[:3])
+
+
 def test_trajectory_files(tmp_path):
     poses = np.array([[1.0, 2.0, 0.0], [2.0, 2.0, np.pi / 2]])
     s2b = np.eye(4)
@@ -72,6 +84,19 @@ def test_height_profile_completion():
     gap = (z > 0.5) & (z < 1.0)  # occluded in the middle (a bookcase in front), seen above
     row = element_status(z, cov & ~gap, ~gap, bin_height=0.05)
     assert row["completion"] == pytest.approx(0.6, abs=0.02)
+
+
+def test_one_absent_band_at_the_edge_of_view_does_not_cut_an_element():
+    z, cov, seen = _profile(1.0, seen_top=1.4)  # complete door, seen up to 1.4 m
+    cov &= z < 1.35  # the last 5 cm band seen: too few points labelled door
+    row = element_status(z, cov, seen, bin_height=0.05)
+    assert row["status"] == "built" and row["completion"] == 1.0
+    row = element_status(z, cov, seen, bin_height=0.05, absent_bins=1)  # the old rule cut it there
+    assert row["completion"] == pytest.approx(1.35 / 3.0, abs=0.02)
+    z, cov, seen = _profile(0.4, seen_top=1.3)  # partial: 10 cm of absence above 1.2 m suffices
+    assert element_status(z, cov, seen, bin_height=0.05)["completion"] == pytest.approx(0.4, abs=0.02)
+    z, cov, seen = _profile(0.0)
+    assert element_status(z, cov, z < 0.06, bin_height=0.05)["status"] == "missing"  # nothing present: one band suffices
 
 
 def test_rays_through_a_plane_see_it_rays_ending_on_it_or_in_front_do_not():

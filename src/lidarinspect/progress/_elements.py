@@ -5,8 +5,10 @@ An element's design points are cut into horizontal bins of ``bin_height``. A bin
 by scan points, *absent* when it has ≥ 3 observable points and is not present, and
 *unobserved* otherwise. Elements are built bottom-up (a wall rises in courses), so the built
 height is the bottom of the lowest absent bin above the highest present bin — or the
-element's top when nothing above the highest present bin was seen absent (the scanner did
-not look higher; a complete wall whose top is out of the field of view stays complete).
+element's top when fewer than ``absent_bins`` bins above the highest present bin were seen
+absent (the scanner did not look higher, so a complete wall whose top is out of the field of
+view stays complete; one thin band at the edge of what was seen, a few mislabelled points
+short of present, is no evidence that the rest is missing).
 Completion = share of the element's design points (= of its surface area) below the built
 height. Without observability (no trajectory) every point counts as observable, which makes
 the built height the top of the highest present bin.
@@ -33,7 +35,7 @@ def _bins(z: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:
 
 def element_status(
     z: np.ndarray, covered: np.ndarray, seen: np.ndarray, *, bin_height: float, bin_present: float = 0.25,
-    built_above: float = 0.95, missing_below: float = 0.05, min_observable: int = 20,
+    built_above: float = 0.95, missing_below: float = 0.05, min_observable: int = 20, absent_bins: int = 2,
 ) -> dict[str, Any]:
     """Completion and status of one element from its design points (see the module doc).
 
@@ -56,6 +58,8 @@ def element_status(
     absent = (obs_b >= 3) & ~present
     hp = int(np.flatnonzero(present).max()) if present.any() else -1
     above = np.flatnonzero(absent[hp + 1 :]) + hp + 1
+    if hp >= 0 and len(above) < absent_bins:
+        above = above[:0]
     if hp < 0 and not len(above):
         row.update(status="unobserved", completion=None, built_height=None)
         return row

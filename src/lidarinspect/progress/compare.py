@@ -14,7 +14,7 @@ labels (from the scan file, a model, or none for a geometry-only comparison) and
   missing frame that would line it — and, with ``match='class'``, has the element's class; an
   element with fewer than ``min_scan_points`` such scan points has none), completion and status
   (:mod:`._elements`; what the robot could see comes from :mod:`.visibility` — line of sight
-  from the trajectory, and, given each scan point's trajectory row, the rays that went through
+  from the trajectory to the front of each design surface, and, given each scan point's trajectory row, the rays that went through
   a design surface and hit something ``through_margin`` behind it), deviation;
 * **completion %** per class and overall, area-weighted (design points are area-uniform, so
   point counts are areas); elements that were not observable are left out and reported;
@@ -60,7 +60,9 @@ class CompareOptions:
     built_above: float = 0.95
     missing_below: float = 0.05
     min_observable: int = 20
+    absent_bins: int = 2  # a built height below an element's top needs this many absent bins above it
     through_margin: float = 0.1  # a ray that ends this far behind a design point's plane looked through it (0: off)
+    front_only: bool = True  # line of sight counts only from in front of a design surface (outward normals)
     analysis_voxel: float = 0.1
     fov_deg: tuple[float, float] = (-15.0, 15.0)
     max_range: float = 100.0
@@ -70,6 +72,8 @@ class CompareOptions:
     def __post_init__(self) -> None:
         if not self.tolerance > 0 or not self.extra_distance >= self.tolerance:
             raise ParameterError(f"need tolerance > 0 and extra_distance >= tolerance, got {self.tolerance}, {self.extra_distance}")
+        if self.absent_bins < 1:
+            raise ParameterError(f"absent_bins must be >= 1, got {self.absent_bins}")
         if not self.through_margin >= 0:
             raise ParameterError(f"through_margin must be >= 0 (0: off), got {self.through_margin}")
         if not 0 <= self.margin < self.tolerance or self.min_scan_points < 1:
@@ -198,8 +202,12 @@ def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_
     line of sight (:func:`.visibility.observable`), then, for those it leaves unseen and where
     the scan's rays are known, rays that looked through them (:func:`.visibility.seen_through`)."""
     key = np.floor((ref_xyz - ref_xyz.min(0)) / opt.analysis_voxel).astype(np.int64)
+    if normals is not None:  # one representative per face direction too: a corner's faces look different ways
+        axis = np.abs(normals).argmax(1)
+        key = np.column_stack([key, 2 * axis + (normals[np.arange(len(axis)), axis] > 0)])
     _, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
-    seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range)
+    seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range,
+                      normals=normals[first] if normals is not None and opt.front_only else None)
     if frames is not None and normals is not None and opt.through_margin > 0:
         todo = first[~seen]
         seen[~seen] = seen_through(ref_xyz[todo], normals[todo], sensors, scan_xyz, frames,
@@ -288,7 +296,8 @@ def _element_rows(ref: Reference, rxyz: np.ndarray, reid: np.ndarray, covered: n
         meta = ref.elements.get(int(i), {"class": int(np.bincount(np.asarray(ref.cloud.label)[idx]).argmax())})
         st = element_status(rxyz[idx, 2], covered[idx], seen[idx], bin_height=opt.bin_height or opt.tolerance,
                             bin_present=opt.bin_present, built_above=opt.built_above,
-                            missing_below=opt.missing_below, min_observable=opt.min_observable)
+                            missing_below=opt.missing_below, min_observable=opt.min_observable,
+                            absent_bins=opt.absent_bins)
         lo, hi = rxyz[idx].min(0), rxyz[idx].max(0)
         cls = int(meta["class"])
         rows.append({"id": int(i), "class": cls, "class_name": S3DIS.name_of(cls) if cls != IGNORE else "unmapped",

@@ -5,7 +5,9 @@ looked there. :func:`observable` decides that per point from the sensor position
 survey (:func:`load_trajectory`): some position within ``max_range`` sees the point inside
 the vertical field of view (VLP-16: ±15°), and the straight line between them crosses no
 occupied voxel of the *scan* (what was built and seen blocks the view; what is missing does
-not). The occupancy grid is dilated by one voxel so the gaps between far laser rings do not
+not). Given the design's outward normals, only positions in front of a surface count (the
+outer face of a corner column, in line of sight through a missing window, faces away from
+every position inside: no ray can land on it). The occupancy grid is dilated by one voxel so the gaps between far laser rings do not
 let rays leak through walls; the first ``skip`` metres next to the point are not tested (its
 own surface).
 
@@ -123,12 +125,14 @@ def _grid(occupied: np.ndarray, lo: np.ndarray, hi: np.ndarray, voxel: float, di
 def observable(
     points: np.ndarray, sensors: np.ndarray, occupied: np.ndarray, *, fov_deg: tuple[float, float] = (-15.0, 15.0),
     max_range: float = 100.0, voxel: float = 0.1, skip: float = 0.3, per_point: int = 16, chunk: int = 2048,
-    dilate: bool = True,
+    dilate: bool = True, normals: np.ndarray | None = None,
 ) -> np.ndarray:
     """Whether each point is seen from some sensor position (see the module doc).
 
     ``per_point``: the nearest sensor positions with the point in their field of view that
-    are tested for line of sight.
+    are tested for line of sight. ``normals``: the points' outward surface normals; a
+    position counts only in front of the surface (a wall's outer face is not seen from
+    inside the building, however clear the line through a window).
 
     Shapes:
         points: (n, 3) float; sensors: (m, 3) float; occupied: (k, 3) float (scan points)
@@ -137,6 +141,9 @@ def observable(
     pts = np.asarray(points, np.float64).reshape(-1, 3)
     sen = np.asarray(sensors, np.float64).reshape(-1, 3)
     occ = np.asarray(occupied, np.float64).reshape(-1, 3)
+    nrm = None if normals is None else np.asarray(normals, np.float64).reshape(-1, 3)
+    if nrm is not None and len(nrm) != len(pts):
+        raise ParameterError(f"normals has {len(nrm)} rows for {len(pts)} points")
     if not len(pts):
         return np.zeros(0, bool)
     if not len(sen):
@@ -153,6 +160,8 @@ def observable(
         dist = np.linalg.norm(d, axis=2)
         slope = d[..., 2] / np.maximum(horiz, 1e-9)
         ok = (slope >= lo_t) & (slope <= hi_t) & (dist <= max_range) & (dist > skip)
+        if nrm is not None:  # the sensor in front of the surface: (sensor - point) . normal > 0
+            ok &= np.einsum("nmc,nc->nm", d, nrm[a : a + chunk]) < 0
         cost = np.where(ok, dist, np.inf)
         k = min(per_point, len(sen))
         pick = np.argsort(cost, axis=1)[:, :k]  # nearest sensors that have the point in view first
