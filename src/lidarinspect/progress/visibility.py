@@ -7,9 +7,9 @@ the vertical field of view (VLP-16: ±15°), and the straight line between them 
 occupied voxel of the *scan* (what was built and seen blocks the view; what is missing does
 not). Given the design's outward normals, only positions in front of a surface count (the
 outer face of a corner column, in line of sight through a missing window, faces away from
-every position inside: no ray can land on it). The occupancy grid is dilated by one voxel so the gaps between far laser rings do not
-let rays leak through walls; the first ``skip`` metres next to the point are not tested (its
-own surface).
+every position inside: no ray can land on it). The occupancy grid is dilated by one voxel
+so the gaps between far laser rings do not let rays leak through walls; the first ``skip``
+metres next to the point are not tested (its own surface).
 
 The dilation makes that test cautious: a surface just behind or beside a built one (a chair
 behind a chair, furniture against a wall, the floor under a seat) stays "not observable".
