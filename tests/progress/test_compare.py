@@ -164,3 +164,18 @@ def test_corner_columns_seen_through_windows_are_not_cut_short():
     back = compare(sv.scan.points, sv.scan.label, ref, sensors=sens, frames=frames,
                    options=CompareOptions(front_only=False))  # the outer faces count as seen, and empty
     assert {"partial", "missing"} & {e["status"] for e in back.elements if e["class_name"] == "column"}
+
+
+def test_an_open_plane_is_seen_from_either_side_and_an_inside_out_box_from_outside():
+    plane = LabelledMesh(np.array([[3.0, -2, 0.3], [3, -0.5, 0.3], [3, -0.5, 1.3], [3, -2, 1.3]]),
+                         np.array([[0, 1, 2], [0, 2, 3]]), np.full(2, 2, np.uint8), np.full(2, 1, np.int32))
+    box = boxes_mesh(np.array([[[3.0, 0.5, 0.3], [3.2, 2, 1.3]]]), 2, 2, "wall")
+    box = LabelledMesh(box.vertices, box.faces[:, ::-1], box.label, box.element)  # wound inside out
+    rows = [{"id": i, "class": 2, "name": f"wall {i}"} for i in (1, 2)]
+    ref = reference_from_design(DesignModel(LabelledMesh.merge([plane, box]), rows, "walls"), spacing=0.02)
+    assert (ref.cloud.fields["normal"][ref.cloud.fields["element_id"] == 1][:, 0] > 0.99).all()  # faces away
+    floor = np.column_stack([np.random.default_rng(0).uniform(-1, 1, (500, 2)), np.zeros(500)])  # nothing else built
+    sens = np.array([[0.0, 0.0, 0.8]])
+    res = compare(floor, None, ref, sensors=sens)
+    assert [res.element(i)["status"] for i in (1, 2)] == ["missing", "missing"]
+    assert res.element(2)["observable_points"] < 0.5 * res.element(2)["design_points"]  # its front face only

@@ -35,6 +35,20 @@ def test_sampling_is_area_uniform_with_the_faces_class_element_and_normal():
         sample_mesh(mesh, spacing=0)
 
 
+def test_an_inside_out_element_gets_outward_normals_an_open_plane_keeps_its_own():
+    box = boxes_mesh(np.array([[[0, 0, 0], [4, 0.2, 3]]]), 2, 7, "wall")
+    flipped = LabelledMesh(box.vertices, box.faces[:, ::-1], box.label, box.element)  # wound inside out
+    plane = LabelledMesh(np.array([[0, 0, 5.0], [1, 0, 5], [1, 1, 5], [0, 1, 5]]), np.array([[0, 2, 1], [0, 3, 2]]),
+                         np.full(2, 0, np.uint8), np.full(2, 3, np.int32))  # a ceiling drawn facing down
+    for mesh in (box, flipped):
+        cloud = sample_mesh(LabelledMesh.merge([mesh, plane]), spacing=0.05)
+        wall = cloud.fields["element_id"] == 7
+        centre = cloud.points[wall].mean(0)
+        out = np.einsum("ij,ij->i", cloud.points[wall] - centre, cloud.fields["normal"][wall])
+        assert (out > 0).all()
+        assert np.allclose(cloud.fields["normal"][~wall], [0, 0, -1])
+
+
 def test_the_simulators_design_glb_becomes_a_labelled_reference_with_its_element_ids(tmp_path):
     design = generate_building(11, 2)
     write_design_glb(design, tmp_path / "design.glb")

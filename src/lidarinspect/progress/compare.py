@@ -196,6 +196,21 @@ def _ambiguous(ref_xyz: np.ndarray, ref_el: np.ndarray, tol: float) -> np.ndarra
     return out
 
 
+def _closed_normals(ref_xyz: np.ndarray, eid: np.ndarray, normals: np.ndarray, share: float = 0.05) -> np.ndarray:
+    """The normals of elements whose surface encloses a volume with outward normals (a box, a wall, a
+    chair of boxes): by the divergence theorem the sum of (p - centroid) . n over area-uniform
+    points is 3 V / (area per point) > 0, here more than ``share`` of the sum of its absolute values;
+    zero rows for the others (an open plane drawn with either side up sums to 0), which then count
+    as seen from both sides."""
+    _, el = np.unique(eid, return_inverse=True)
+    el = el.reshape(-1)
+    n_el = np.bincount(el).astype(np.float64)
+    c = np.stack([np.bincount(el, weights=ref_xyz[:, k]) for k in range(3)], 1) / n_el[:, None]
+    out = np.einsum("ij,ij->i", ref_xyz - c[el], normals)
+    closed = np.bincount(el, weights=out) > share * np.bincount(el, weights=np.abs(out))
+    return np.where(closed[el][:, None], normals, 0.0)
+
+
 def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_xyz: np.ndarray,
                 opt: CompareOptions, normals: np.ndarray | None = None, frames: np.ndarray | None = None) -> np.ndarray:
     """Observability of one representative per (element, analysis voxel), spread to its points:
@@ -206,8 +221,8 @@ def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_
         axis = np.abs(normals).argmax(1)
         key = np.column_stack([key, 2 * axis + (normals[np.arange(len(axis)), axis] > 0)])
     _, first, inverse = np.unique(np.column_stack([eid, key]), axis=0, return_index=True, return_inverse=True)
-    seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range,
-                      normals=normals[first] if normals is not None and opt.front_only else None)
+    front = _closed_normals(ref_xyz, eid, normals)[first] if normals is not None and opt.front_only else None
+    seen = observable(ref_xyz[first], sensors, scan_xyz, fov_deg=opt.fov_deg, max_range=opt.max_range, normals=front)
     if frames is not None and normals is not None and opt.through_margin > 0:
         todo = first[~seen]
         seen[~seen] = seen_through(ref_xyz[todo], normals[todo], sensors, scan_xyz, frames,

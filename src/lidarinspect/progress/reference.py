@@ -55,9 +55,24 @@ class Reference:
         return f"Reference(source={self.source!r}, points={len(self.cloud)}, elements={len(self.elements)})"
 
 
+def _outward(tri: np.ndarray, area: np.ndarray, normal: np.ndarray, element: np.ndarray) -> np.ndarray:
+    """Face normals with every element's winding made outward: an element whose faces enclose a negative
+    volume (a mirrored or inside-out export) has all its normals flipped. Open surfaces (a single plane)
+    enclose about none and keep theirs."""
+    _, el = np.unique(element, return_inverse=True)
+    w = np.bincount(el, weights=area)
+    c = np.stack([np.bincount(el, weights=area * tri[:, :, k].mean(1)) for k in range(3)], 1) / np.maximum(w, 1e-12)[:, None]
+    v = tri - c[el][:, None, :]
+    vol = np.bincount(el, weights=np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])) / 6.0)
+    ext = np.zeros((len(w), 3))  # half extents around the centroid
+    np.maximum.at(ext, el, np.abs(v).max(1))
+    inside_out = vol < -1e-3 * w * np.linalg.norm(ext, axis=1)
+    return np.where(inside_out[el][:, None], -normal, normal)
+
+
 def sample_mesh(mesh: LabelledMesh, spacing: float = 0.02, seed: int = 0) -> PointCloud:
     """Area-uniform samples on every face (expected density 1 / spacing²), each with its face's class,
-    element and normal.
+    element and normal (outward: see :func:`_outward`).
 
     Shapes:
         return: n points; fields label (n,) uint8, element_id (n,) int32, normal (n, 3) float32
@@ -67,6 +82,7 @@ def sample_mesh(mesh: LabelledMesh, spacing: float = 0.02, seed: int = 0) -> Poi
     rng = np.random.default_rng([int(seed), 0x5A3])
     tri = mesh.vertices[mesh.faces]
     area, normal = triangle_geometry(tri)
+    normal = _outward(tri, area, normal, mesh.element)
     pts, face = sample_triangles(tri, area, spacing, rng)
     fields = {"label": mesh.label[face], "element_id": mesh.element[face], "normal": normal[face].astype(np.float32)}
     return PointCloud.from_absolute(pts, fields=fields, schema="s3dis", metadata={"source": "design", "spacing": spacing})

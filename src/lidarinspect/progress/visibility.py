@@ -132,7 +132,7 @@ def observable(
     ``per_point``: the nearest sensor positions with the point in their field of view that
     are tested for line of sight. ``normals``: the points' outward surface normals; a
     position counts only in front of the surface (a wall's outer face is not seen from
-    inside the building, however clear the line through a window).
+    inside the building, however clear the line through a window); a zero row: from both sides.
 
     Shapes:
         points: (n, 3) float; sensors: (m, 3) float; occupied: (k, 3) float (scan points)
@@ -161,7 +161,8 @@ def observable(
         slope = d[..., 2] / np.maximum(horiz, 1e-9)
         ok = (slope >= lo_t) & (slope <= hi_t) & (dist <= max_range) & (dist > skip)
         if nrm is not None:  # the sensor in front of the surface: (sensor - point) . normal > 0
-            ok &= np.einsum("nmc,nc->nm", d, nrm[a : a + chunk]) < 0
+            n = nrm[a : a + chunk]
+            ok &= (np.einsum("nmc,nc->nm", d, n) < 0) | ~n.any(axis=1)[:, None]
         cost = np.where(ok, dist, np.inf)
         k = min(per_point, len(sen))
         pick = np.argsort(cost, axis=1)[:, :k]  # nearest sensors that have the point in view first
