@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from _ros import CLI, free_port, ros_master
-from lidarinspect.core.errors import MissingTool
+from lidarinspect.core.errors import MissingTool, ParameterError
 from lidarinspect.core.mesh import LabelledMesh
 from lidarinspect.core.pointcloud import PointCloud
 from lidarinspect.progress import DesignModel, reference_from_design, run_progress, save_reference
 from lidarinspect.service import _ros1
-from lidarinspect.service.ros_node import report_fields, sensor_position, summary_line
+from lidarinspect.service.ros_node import ProgressNode, report_fields, sensor_position, summary_line
 from lidarinspect.sim._building_parts import boxes_mesh
 
 # the robot's side: waits for the node's service, calls it before and after sending the scan, and
@@ -96,6 +96,7 @@ for part in (scan[west], scan[~west]):
     while len(reports) == n and time.time() < deadline:
         time.sleep(0.1)
 print(json.dumps([{"points": r["inputs"]["scan_points"], "trajectory": r["inputs"]["trajectory"],
+                   "ray_origins": r["inputs"]["ray_origins"],
                    "completion": r["completion"]} for r in reports]))
 """
 
@@ -150,6 +151,12 @@ def test_a_missing_rospy_gives_the_install_hint(monkeypatch):
         _ros1.rospy_modules.cache_clear()
 
 
+def test_sweeps_need_the_odometry_they_were_measured_from(tmp_path):
+    for kw in ({}, {"odom_topic": "/odom", "trajectory": tmp_path / "t.npy"}):
+        with pytest.raises(ParameterError, match="sweeps needs an odometry topic"):
+            ProgressNode(tmp_path / "design.npy", sweeps=True, **kw)
+
+
 def test_the_node_compares_a_scan_sent_over_ros_and_stops_cleanly(tmp_path):
     ref = _room_reference()
     save_reference(ref, tmp_path / "design.npy")
@@ -182,7 +189,8 @@ def test_the_node_compares_a_scan_sent_over_ros_and_stops_cleanly(tmp_path):
     assert "ready" in text and "shut down after 1 comparison(s)" in text, text[-3000:]
 
 
-def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
+@pytest.mark.parametrize("sweeps", [False, True])
+def test_the_node_compares_every_cloud_it_accumulates(tmp_path, sweeps):
     ref = _room_reference()
     save_reference(ref, tmp_path / "design.npy")
     from lidarinspect.io import read, write
@@ -192,7 +200,7 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
     with ros_master(tmp_path) as env:
         node = subprocess.Popen([CLI, "ros-node", "--design", str(tmp_path / "design.npy"), "--cloud-topic", "/scan_part",
                                  "--no-register", "--on-cloud", "--accumulate", "--odom-topic", "/odom",
-                                 "--sensor-offset", "0,0,0.8"],
+                                 "--sensor-offset", "0,0,0.8", *(["--sweeps"] if sweeps else [])],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             client = subprocess.run([sys.executable, "-c", STREAM_CLIENT, str(tmp_path / "scan.las")], env=env,
@@ -207,6 +215,7 @@ def test_the_node_compares_every_cloud_it_accumulates(tmp_path):
     assert [r["points"] for r in reports] == [west, len(scan)], (reports, text[-3000:])
     assert [r["completion"]["missing"] for r in reports] == [1, 1]  # the chair, seen from both halves
     assert all(r["trajectory"] for r in reports)  # the odometry gave the visibility analysis its path
+    assert [r["ray_origins"] for r in reports] == [sweeps, sweeps]  # with --sweeps, each point's ray too
     assert node.returncode == 0 and "shut down after 2 comparison(s)" in text, text[-3000:]
 
 

@@ -26,6 +26,8 @@ def ros_node(
     trajectory: Annotated[Path | None, typer.Option(help="Sensor positions in the cloud's frame (.npz poses, .npy/.csv x y z) for the visibility analysis.")] = None,
     odom_topic: Annotated[str | None, typer.Option(help="Else a nav_msgs/Odometry topic (in the cloud's frame): the robot's path as it drives.")] = None,
     sensor_offset: Annotated[str, typer.Option(help="The scanner's mount 'x,y,z' in the robot's base frame, m (with --odom-topic).")] = "0,0,0",
+    sweeps: Annotated[bool, typer.Option("--sweeps", help="Each cloud is one scanner sweep (not a map), taken at the latest "
+                                         "--odom-topic pose: the comparison then uses each point's ray.")] = False,
     spacing: Annotated[float, typer.Option(help="Reference sampling spacing, m.")] = 0.02,
     units: Annotated[str | None, typer.Option(help="Length unit of mesh files that do not say.")] = None,
     tolerance: Annotated[float, typer.Option(help="Coverage tolerance, m.")] = 0.05,
@@ -56,7 +58,7 @@ def ros_node(
                         trajectory=trajectory, odom_topic=odom_topic, sensor_offset=offset,
                         spacing=spacing, units=units, options=opts, on_cloud=on_cloud, accumulate=accumulate,
                         output=output, frame_id=frame_id, block_stride=parse_block_stride(block_stride),
-                        design_prior=design_prior)
+                        design_prior=design_prior, sweeps=sweeps)
     node.start()
     con = Console(highlight=False)
     con.print(f"{node.resolved('~')}: ready: design {design} ({len(node.reference.cloud):,} reference points, "

@@ -98,7 +98,10 @@ class ProgressNode:
     ``design``: any design source of :func:`lidarinspect.progress.load_reference`; ``trajectory``:
     sensor positions in the scan's frame (file) for the visibility analysis, or None; ``odom_topic``:
     else a ``nav_msgs/Odometry`` topic in the scan's frame whose poses, moved by ``sensor_offset``
-    (the scanner's mount in the base frame, metres), give those positions as the robot drives; ``output``: a
+    (the scanner's mount in the base frame, metres), give those positions as the robot drives; ``sweeps``:
+    each cloud is one sweep of the scanner (in the odometry's frame, not a map), measured from the sensor
+    position of the latest odometry message, so every point's ray origin is known and the comparison gets
+    the rays' evidence of what the robot looked through (:func:`lidarinspect.progress.point_frames`); ``output``: a
     folder that also gets each report (``progress.json``, ``report.html``, …) and the scan received.
     The other arguments are those of :func:`lidarinspect.progress.run_progress`.
     """
@@ -109,9 +112,11 @@ class ProgressNode:
                  sensor_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), spacing: float = 0.02,
                  units: str | None = None, options: CompareOptions | None = None, on_cloud: bool = False,
                  accumulate: bool = False, output: Path | None = None, frame_id: str = "map",
-                 block_stride: Any = "auto", design_prior: float | None = DEFAULT_ODDS) -> None:
+                 block_stride: Any = "auto", design_prior: float | None = DEFAULT_ODDS, sweeps: bool = False) -> None:
         if not name or "/" in name:
             raise ParameterError(f"a node name is one word without '/', got {name!r}")
+        if sweeps and (not odom_topic or trajectory is not None):
+            raise ParameterError("sweeps needs an odometry topic (the pose each sweep was measured from) and no trajectory file")
         self.ros = rospy_modules()  # fails early, with the install hint, when rospy is missing
         check_master()  # and before the design is sampled, when no master answers
         self.name, self.cloud_topic, self.frame_id = name, cloud_topic, frame_id
@@ -121,6 +126,7 @@ class ProgressNode:
         self.trajectory = None if trajectory is None else load_trajectory(trajectory)
         self.odom_topic, self.sensor_offset = odom_topic, np.asarray(sensor_offset, np.float64).reshape(3)
         self._path: list[np.ndarray] = []  # sensor positions from the odometry (subsampled)
+        self.sweeps, self._latest, self._origins = sweeps, None, []  # with sweeps: each received cloud's sensor position
         self.on_cloud, self.accumulate, self.output = on_cloud, accumulate, output
         t0 = time.perf_counter()
         self.reference = load_reference(design, spacing=spacing, units=units)
@@ -162,6 +168,12 @@ class ProgressNode:
             self.ros.rospy.logerr(f"{self.name}: dropped {exc}")
             return
         with self._lock:
+            if self.sweeps:
+                if self._latest is None:
+                    self.ros.rospy.logerr(f"{self.name}: dropped a sweep on {self.cloud_topic}: no odometry on {self.odom_topic} yet")
+                    return
+                self._origins.append(self._latest)
+                cloud = cloud.with_fields(frame=np.full(len(cloud), len(self._origins) - 1, np.int32))
             self._clouds = [*self._clouds, cloud] if self.accumulate else [cloud]
         self.ros.rospy.loginfo(f"{self.name}: received {len(cloud):,} points on {self.cloud_topic}")
         if self.on_cloud:
@@ -173,14 +185,18 @@ class ProgressNode:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         pos = sensor_position((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.sensor_offset)
         with self._lock:
+            self._latest = pos
             if not self._path or np.linalg.norm(pos - self._path[-1]) >= 0.05:
                 self._path.append(pos)
 
     def sensors(self) -> np.ndarray | None:
-        """The trajectory for the visibility analysis: the file given, else the odometry so far."""
+        """The trajectory for the visibility analysis: the file given, the sweeps' sensor positions
+        (their points' ``frame`` field indexes them), else the odometry so far."""
         if self.trajectory is not None:
             return self.trajectory
         with self._lock:
+            if self.sweeps:
+                return np.array(self._origins) if self._origins else None
             return np.array(self._path) if len(self._path) >= 2 else None
 
     def handle_compare(self, _request: Any) -> Any:
