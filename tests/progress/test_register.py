@@ -88,3 +88,16 @@ def test_a_one_room_building_is_fitted_to_its_structure_not_its_missing_furnitur
     assert structure_mask(np.full(500, 8)) is None  # no structure to speak of: match everything
     with pytest.raises(ParameterError):
         register(moved, ref.cloud.points, fine_design=keep[:10], **kw)
+
+
+def test_a_near_square_room_turned_half_way_is_told_apart_at_the_fine_level():
+    # seed 9203, 1 room (6.00 x 6.01 m), stage 0.35: only the door gap breaks the symmetry; the pose
+    # turned by 180° fits the coarse levels within 0.005, the fine level by far less
+    sv = simulate_building_survey(9203, 0.35, 1, sensor=VLP16(azimuth_step_deg=0.4), design_spacing=0.03)
+    ref = reference_from_design(design_model(sv.building), spacing=0.03)
+    offset = rigid_transform(10.0, (2.0, 0.3, 0.1))
+    moved = sv.scan.points @ offset[:3, :3].T + offset[:3, 3]
+    reg = register(moved, ref.cloud.points, sensors=sensors(sv) @ offset[:3, :3].T + offset[:3, 3],
+                   design_normals=ref.cloud.fields["normal"].astype(float), fine_design=structure_mask(ref.cloud.label))
+    rot, shift = transform_error(reg.transform, np.linalg.inv(offset))
+    assert rot <= 0.2 and shift <= 0.02, (rot, shift)

@@ -111,11 +111,13 @@ def register(
 
     ``voxel``: the coarse step's voxel (FPFH radius 5 voxels, RANSAC distance 1.5 voxels);
     ``fine_voxel``: the last ICP level's voxel (its correspondence distance is 2.5 of them).
-    Every RANSAC start is refined at max(fine_voxel, voxel / 2) and scored there; the best goes on to ``fine_voxel``.
+    Every RANSAC start is refined at max(fine_voxel, voxel / 2) and scored there; the best goes on to
+    ``fine_voxel``, with any other pose scoring within ``ambiguity`` of it (a near-square room turned
+    by 180° fits a coarse level almost as well), and the fine level's fitness decides between them.
     ``init`` (4, 4): a rough pose instead of the global search (skips FPFH / RANSAC).
     ``manhattan``: also try the gravity-aligned wall-direction poses of :mod:`._coarse`
     (z up, as a ground robot's map is). ``ambiguity``: when a pose more than 1° / 0.2 m away
-    from the best fits within this much fitness of it, the scan matches the design in several
+    from the best fits within this much fitness of it at the fine level too, the scan matches the design in several
     ways (a symmetric shell) and RegistrationError asks for a rough initial pose.
     ``design_normals`` (the reference's outward face normals) with ``sensors`` (the survey's
     sensor positions, scan coordinates): ICP then only matches design points whose face looks
@@ -195,20 +197,30 @@ def register(
         refined.append((t, coarse))
         if best is None or fit > best[0] + 1e-9 or (abs(fit - best[0]) <= 1e-9 and rmse < best[1]):
             best = (fit, rmse, t, coarse)
-    rivals = [c for c, (t_c, _) in zip(candidates, refined, strict=True)
-              if c["fitness"] >= best[0] - ambiguity and np.max(np.array(transform_error(t_c, best[2])) / [1.0, 0.2]) > 1]
-    if rivals and init is None:
+    def finish(t: np.ndarray) -> tuple[np.ndarray, float, float]:
+        t, fit, rmse = icp(t, fine_voxel, 2.5 * fine_voxel, last=True)
+        if fine_design is not None:  # the fitness stays measured against every (facing) design point
+            s_f, d_f = pyramid[fine_voxel]
+            if sen is not None:
+                d_f = d_f.select_by_index(_facing(np.asarray(d_f.points), np.asarray(d_f.normals), sen @ t[:3, :3].T + t[:3, 3]))
+            ev = reg.evaluate_registration(s_f, d_f, 2.5 * fine_voxel, t)
+            fit, rmse = float(ev.fitness), float(ev.inlier_rmse)
+        return t, fit, rmse
+
+    def apart(a: np.ndarray, b: np.ndarray) -> bool:
+        return bool(np.max(np.array(transform_error(a, b)) / [1.0, 0.2]) > 1)
+
+    rivals = [t_c for c, (t_c, _) in zip(candidates, refined, strict=True)
+              if c["fitness"] >= best[0] - ambiguity and apart(t_c, best[2])]
+    finals = [finish(t_c) for t_c in [best[2], *rivals]]  # near ties at the coarse levels: the fine level decides
+    top = max(range(len(finals)), key=lambda i: (finals[i][1], -finals[i][2]))
+    tied = [f for f in finals if f[1] >= finals[top][1] - ambiguity and apart(f[0], finals[top][0])]
+    if tied and init is None:
         raise RegistrationError(
-            f"registration is ambiguous: {len(rivals) + 1} different poses fit the design equally well (fitness "
-            f"{best[0]:.3f} vs {max(c['fitness'] for c in rivals):.3f}); the built part looks symmetric. Give a rough "
+            f"registration is ambiguous: {len(tied) + 1} different poses fit the design equally well (fitness "
+            f"{finals[top][1]:.3f} vs {max(f[1] for f in tied):.3f}); the built part looks symmetric. Give a rough "
             "initial pose (--init x,y,z,yaw_deg) or use --no-register if the scan is in design coordinates")
-    t, fit, rmse = icp(best[2], fine_voxel, 2.5 * fine_voxel, last=True)
-    if fine_design is not None:  # the fitness stays measured against every (facing) design point
-        s_f, d_f = pyramid[fine_voxel]
-        if sen is not None:
-            d_f = d_f.select_by_index(_facing(np.asarray(d_f.points), np.asarray(d_f.normals), sen @ t[:3, :3].T + t[:3, 3]))
-        ev = reg.evaluate_registration(s_f, d_f, 2.5 * fine_voxel, t)
-        fit, rmse = float(ev.fitness), float(ev.inlier_rmse)
+    t, fit, rmse = finals[top]
     best = (fit, rmse, t, best[3])
     fit, rmse, t, coarse = best
     if not fit >= min_fitness:
