@@ -14,8 +14,9 @@ labels (from the scan file, a model, or none for a geometry-only comparison) and
   missing frame that would line it — and, with ``match='class'``, has the element's class; an
   element with fewer than ``min_scan_points`` such scan points has none), completion and status
   (:mod:`._elements`; what the robot could see comes from :mod:`.visibility` — line of sight
-  from the trajectory to the front of each design surface, and, given each scan point's trajectory row, the rays that went through
-  a design surface and hit something ``through_margin`` behind it), deviation;
+  from the trajectory to the front of each design surface, and, given each scan point's
+  trajectory row, the rays that went through a design surface and hit something
+  ``through_margin`` behind it), deviation;
 * **completion %** per class and overall, area-weighted (design points are area-uniform, so
   point counts are areas); elements that were not observable are left out and reported;
 * **deviation** — per scan point, the distance to the design: ``'c2c'`` (nearest design
@@ -213,8 +214,9 @@ def _closed_normals(ref_xyz: np.ndarray, eid: np.ndarray, normals: np.ndarray, s
 
 def _observable(ref_xyz: np.ndarray, eid: np.ndarray, sensors: np.ndarray, scan_xyz: np.ndarray,
                 opt: CompareOptions, normals: np.ndarray | None = None, frames: np.ndarray | None = None) -> np.ndarray:
-    """Observability of one representative per (element, analysis voxel), spread to its points:
-    line of sight (:func:`.visibility.observable`), then, for those it leaves unseen and where
+    """Observability of one representative per (element, analysis voxel, face direction), spread to
+    its points: line of sight (:func:`.visibility.observable`) from in front of closed surfaces
+    (``front_only``), then, for those it leaves unseen and where
     the scan's rays are known, rays that looked through them (:func:`.visibility.seen_through`)."""
     key = np.floor((ref_xyz - ref_xyz.min(0)) / opt.analysis_voxel).astype(np.int64)
     if normals is not None:  # one representative per face direction too: a corner's faces look different ways
