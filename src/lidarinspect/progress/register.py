@@ -117,8 +117,9 @@ def register(
     ``init`` (4, 4): a rough pose instead of the global search (skips FPFH / RANSAC).
     ``manhattan``: also try the gravity-aligned wall-direction poses of :mod:`._coarse`
     (z up, as a ground robot's map is). ``ambiguity``: when a pose more than 1° / 0.2 m away
-    from the best fits within this much fitness of it at the fine level too, the scan matches the design in several
-    ways (a symmetric shell) and RegistrationError asks for a rough initial pose.
+    from the best fits within this much fitness of it at the fine level too, the scan matches
+    the design in several ways (a symmetric shell) and RegistrationError asks for a rough
+    initial pose.
     ``design_normals`` (the reference's outward face normals) with ``sensors`` (the survey's
     sensor positions, scan coordinates): ICP then only matches design points whose face looks
     towards the nearest sensor under the candidate pose — the inside face of a wall, not its
@@ -197,6 +198,7 @@ def register(
         refined.append((t, coarse))
         if best is None or fit > best[0] + 1e-9 or (abs(fit - best[0]) <= 1e-9 and rmse < best[1]):
             best = (fit, rmse, t, coarse)
+
     def finish(t: np.ndarray) -> tuple[np.ndarray, float, float]:
         t, fit, rmse = icp(t, fine_voxel, 2.5 * fine_voxel, last=True)
         if fine_design is not None:  # the fitness stays measured against every (facing) design point
