@@ -1,7 +1,7 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--dask] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
+        [--speed 1.0] [--dask] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
@@ -51,9 +51,11 @@ def _prepare(args: argparse.Namespace) -> dict[str, Path]:
 
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    cat = work / "cat" / "catenary-s9100.las"
+    folder = work / ("cat" if (args.km, args.speed) == (10.0, 1.0) else f"cat_{args.km:g}km_{args.speed:g}mps")
+    cat = folder / "catenary-s9100.las"
     if not cat.is_file():
-        main(["simulate", "catenary", "--km", str(args.km), "--seed", "9100", "--split", "test", "-o", str(work / "cat")])
+        main(["simulate", "catenary", "--km", str(args.km), "--speed", str(args.speed), "--seed", "9100",
+              "--split", "test", "-o", str(folder)])
     bld = work / "bld" / "building-s9100" / "building-s9100.las"
     if not bld.is_file():
         main(["simulate", "building", "--seed", "9100", "--rooms", str(args.rooms), "--stage", "1", "--tilt", "20",
@@ -102,11 +104,13 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
     return head
 
 
-def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch") -> dict:
+def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
+           frame_stride: int = 1) -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
-    seg = Segmenter(threads=None, backend="torch" if every_slot else backend)
+    seg = Segmenter(threads=None, backend="torch" if every_slot else backend, batch_size=batch,
+                    frame_stride=frame_stride if case != "stream" else 1)
     if every_slot:  # eager, but every slot of a topped-up sample evaluated (the form before distinct points)
         seg.load("building" if case == "building" else "catenary")[1].distinct = False
     t0 = time.perf_counter()
@@ -147,50 +151,60 @@ def _sha(path: Path) -> str:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--km", type=float, default=10.0)
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="robot speed of the catenary survey in m/s (25 Hz frames): 1.0 gives ~128 points/m, "
+                        "0.4 ~320 points/m, the seeds' density (16 km ~ 5M points)")
     p.add_argument("--rooms", type=int, default=3)
     p.add_argument("--laz-points", type=int, default=0)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dask", action="store_true")
     p.add_argument("--stream-frames", type=int, default=1000)
     p.add_argument("--backends", default="torch", help="comma-separated backends for the catenary and building cases")
+    p.add_argument("--batch-sizes", default="8", help="comma-separated samples per forward pass for the catenary "
+                   "and building cases (each a case of its own)")
     p.add_argument("--only", default="", help="comma-separated cases to run (default: all)")
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
-    p.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
+    p.add_argument("--frame-stride", type=int, default=1,
+                   help="catenary files: label every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
+    p.add_argument("--child", nargs=8, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        case, path, out, engine, frames, backend = args.child
-        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend)))
+        case, path, out, engine, frames, backend, batch, stride = args.child
+        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch), int(stride))))
         return
     paths = _prepare(args)
-    cases = [("catenary", paths["catenary"], "local", b) for b in args.backends.split(",")]
-    cases += [("building", paths["building"], "local", b) for b in args.backends.split(",")]
+    sizes = [int(b) for b in args.batch_sizes.split(",")]
+    cases = [("catenary", paths["catenary"], "local", b, n) for b in args.backends.split(",") for n in sizes]
+    cases += [("building", paths["building"], "local", b, n) for b in args.backends.split(",") for n in sizes]
     if "laz" in paths:
-        cases.append(("laz", paths["laz"], "local", "torch"))
+        cases.append(("laz", paths["laz"], "local", "torch", sizes[0]))
     if args.dask:
-        cases.append(("dask", paths["catenary"], "dask", "torch"))
-    cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch"))
+        cases.append(("dask", paths["catenary"], "dask", "torch", sizes[0]))
+    cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch", sizes[0]))
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
     repeats = [1 if c[0] in ("laz", "stream") else args.repeats for c in cases]
     runs: list[list[dict]] = [[] for _ in cases]
     for r in range(max(repeats)):  # cases take turns run by run, so a slow spell hits them all alike
-        for i, (case, path, engine, backend) in enumerate(cases):
+        for i, (case, path, engine, backend, batch) in enumerate(cases):
             if r >= repeats[i]:
                 continue
-            out = args.work / f"out_{case}_{backend}_{r}.laz"
+            out = args.work / f"out_{case}_{backend}_b{batch}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
-                                  str(out), engine, str(args.stream_frames), backend],
+                                  str(out), engine, str(args.stream_frames), backend, str(batch),
+                                  str(args.frame_stride)],
                                  capture_output=True, text=True, check=False)
             if res.returncode:
                 print(res.stderr[-2000:], file=sys.stderr)
                 raise SystemExit(f"case {case} failed")
             runs[i].append(json.loads(res.stdout.strip().splitlines()[-1]))
     rows = []
-    for (case, _path, engine, backend), done in zip(cases, runs, strict=True):
+    for (case, _path, engine, backend, batch), done in zip(cases, runs, strict=True):
         secs = statistics.median(r["seconds"] for r in done)
         pts = done[0]["points"]
-        rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, backend))
-        print(f"{case:<9} {engine:<6} {backend:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
+        name = backend if len(sizes) == 1 else f"{backend} x{batch}"
+        rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, name))
+        print(f"{case:<9} {engine:<6} {name:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in done):7.0f} MB"
               + (f"  mIoU {100 * done[0]['miou']:.2f} %" if done[0].get("miou") is not None else "")
               + (f"  latency/frame median {done[0]['latency_ms']['median']} ms p95 {done[0]['latency_ms']['p95']} ms"
@@ -207,7 +221,7 @@ def main() -> None:
     if dask is not None and local is not None:
         same = dask[5][0]["labels_sha"] == local[5][0]["labels_sha"]
         print(f"dask vs local: labels identical: {same}; speed ratio dask/local {local[3] / dask[3]:.2f}")
-    print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km; building {args.rooms} rooms")
+    print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km at {args.speed:g} m/s, frame stride {args.frame_stride}; building {args.rooms} rooms")
 
 
 if __name__ == "__main__":

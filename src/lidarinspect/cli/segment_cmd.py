@@ -58,10 +58,15 @@ def segment(
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
                                       "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
+    frame_stride: Annotated[int, typer.Option(help="Catenary files: label every N-th frame as one "
+                                              "sub-survey, for a survey recorded slower than the model was trained "
+                                              "(the shipped model: 1 m/s at 25 Hz; 2 for 0.4–0.5 m/s).")] = 1,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
     if stream is not None:
+        if frame_stride != 1:
+            raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
         _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta)
         return
     if not inputs:
@@ -76,7 +81,7 @@ def segment(
     if engine not in ("local", "dask"):
         raise ParameterError(f"--engine must be local or dask, got {engine!r}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
-                    tta=tta, block_stride=parse_block_stride(block_stride))
+                    tta=tta, block_stride=parse_block_stride(block_stride), frame_stride=frame_stride)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":

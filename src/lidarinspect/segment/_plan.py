@@ -19,7 +19,9 @@ class SamplingPlan:
     """The sampling contract of a checkpoint: catenary frame windows or x-y blocks.
 
     ``kind`` 'windows': windows of ``frames_per_window`` frames (``adaptive``: also cut by
-    ``points``), stepping by ``stride`` frames, recentred per ``recenter``. ``kind`` 'blocks':
+    ``points``), stepping by ``stride`` frames, recentred per ``recenter``; with ``frame_stride``
+    m > 1 the frames are first dealt into m interleaved sub-surveys (frame f goes to f mod m, as
+    its frame f // m), each cut into windows of its own. ``kind`` 'blocks':
     ``block_size`` m squares stepping by ``stride`` m, recentred on the block centre in x, y
     and the scene floor in z.
     """
@@ -33,6 +35,7 @@ class SamplingPlan:
     recenter: str = "centroid"
     stride: float | None = None
     block_size: float = 1.0
+    frame_stride: int = 1
 
     @classmethod
     def from_contract(cls, contract: dict[str, Any]) -> SamplingPlan:
@@ -61,6 +64,13 @@ class SamplingPlan:
                        stride=float(norm.get("stride") or width), **common)
         size = float(norm.get("block_size", 1.0))
         return cls(block_size=size, stride=float(norm.get("stride", size)), **common)
+
+    def with_frame_stride(self, stride: int) -> SamplingPlan:
+        """This plan with every ``stride``-th frame in one sub-survey (1: all frames together).
+        Block plans are returned unchanged (they have no frames)."""
+        if isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 64:
+            raise ParameterError(f"frame stride must be an integer from 1 to 64, got {stride!r}")
+        return self if self.kind != "windows" else replace(self, frame_stride=stride)
 
     def with_block_stride(self, stride: float | str | None) -> SamplingPlan:
         """This plan with x-y blocks ``stride`` m apart (``'auto'``: a third of the block size; None:

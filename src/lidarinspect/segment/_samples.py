@@ -29,16 +29,30 @@ def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarra
 
 
 def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) -> np.ndarray:
-    """The tile number of every point: aligned runs of ``tile_windows`` window widths."""
-    return np.floor_divide(frame, plan.frames_per_window * tile_windows)
+    """The tile number of every point: aligned runs of ``tile_windows`` window widths (of each
+    interleaved sub-survey: ``frame_stride`` times as many frames)."""
+    return np.floor_divide(frame, plan.frames_per_window * plan.frame_stride * tile_windows)
 
 
 def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``)."""
+    """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``).
+    With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m."""
+    m = plan.frame_stride
+    if m == 1:
+        yield from _frame_windows(xyz, frame, np.arange(len(frame)), plan, [seed])
+        return
+    for r in range(m):
+        own = np.flatnonzero(frame % m == r)
+        yield from _frame_windows(xyz, frame[own] // m, own, plan, [seed, m, r])
+
+
+def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan,
+                   key: list[int]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Samples (indices ``rows[...]`` into ``xyz``) of the windows of the points ``rows`` with frames ``frame``."""
     if len(frame) == 0:
         return
-    order = np.argsort(frame, kind="stable")
-    fs = frame[order]
+    perm = np.argsort(frame, kind="stable")
+    order, fs = rows[perm], frame[perm]
     width = plan.frames_per_window
     if plan.adaptive:
         ranges = adaptive_windows(fs, width, plan.points)
@@ -54,7 +68,7 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
         center = xyz[cand].mean(axis=0)
         if plan.recenter == "travel":
             center[:2] = 0.0
-        for idx in _chunks(cand, plan.points, [seed, f0]):
+        for idx in _chunks(cand, plan.points, [*key, f0]):
             yield idx, center
 
 

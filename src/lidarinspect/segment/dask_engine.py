@@ -37,7 +37,7 @@ class TileError(LidarInspectError):
 def _settings(seg: Segmenter) -> dict[str, Any]:
     return {"model": seg.model_spec, "scene": seg.scene, "backend": seg.backend_name, "batch_size": seg.batch_size,
             "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing, "tta": seg.tta,
-            "block_stride": seg.block_stride}
+            "block_stride": seg.block_stride, "frame_stride": seg.frame_stride}
 
 
 def _worker_segmenter(settings: dict[str, Any], scene: str) -> Segmenter:

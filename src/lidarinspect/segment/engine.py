@@ -79,11 +79,19 @@ class Segmenter:
             building test scenes ``evaluate`` printed mIoU 80.59 % against 67.80 % with the training
             stride of 1 m, for ~5.5× the model time), a number, or None (the checkpoint's own stride). Frame-window
             (catenary) models are not affected.
+        frame_stride: frame-window (catenary) models: deal the frames into this many interleaved
+            sub-surveys (frame f to f mod m) and label each on its own, for a survey recorded slower
+            than the model's training data, so that each sub-survey has about the frame spacing the
+            model was trained on (the shipped ``robotnet-catenary``: 4 cm, 1 m/s at 25 Hz; 2 lifted mIoU
+            from 81.85 to 85.16 % on a 0.4 m/s survey, but lowered it at 0.5 m/s and above: see
+            ``benchmarks/density_bench.py``). 1: all frames together.
+            Block (building) models are not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
-                 frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto") -> None:
+                 frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
+                 frame_stride: int = 1) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -99,6 +107,8 @@ class Segmenter:
                 isinstance(block_stride, int | float) and block_stride > 0):
             raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
         self.block_stride = block_stride
+        SamplingPlan("windows", 1, ("xyz",)).with_frame_stride(frame_stride)  # refuses a bad stride here
+        self.frame_stride = frame_stride
         self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
 
     def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
@@ -112,7 +122,8 @@ class Segmenter:
         if spec not in self._loaded:
             ckpt = resolve_checkpoint(spec)
             backend = make_backend(self.backend_name, ckpt.build_model(), threads=self.threads)
-            plan = SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
+            plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
+                    .with_frame_stride(self.frame_stride))
             channels = int(ckpt.model_kwargs.get("in_channels", 3))
             if self.tta:
                 mirror_x(np.zeros((1, channels), np.float32), plan.features)  # refuses features it cannot mirror

@@ -215,7 +215,8 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     summary = {
         "input": str(src), "output": str(dest), "points": int(len(labels)), "scene": scene,
         "model": {"name": ckpt.model_name, "checkpoint": str(ckpt.path), "schema": ckpt.schema.name,
-                  "features": list(plan.features), "points_per_sample": plan.points},
+                  "features": list(plan.features), "points_per_sample": plan.points,
+                  **({"frame_stride": plan.frame_stride} if plan.kind == "windows" else {})},
         "backend": backend.name, "engine": getattr(engine, "name", "local"), "samples": samples,
         **summary_of(labels, ckpt.schema, truth),
         "seconds": {"label": round(t1 - t0, 3), "write": round(t2 - t1, 3), "total": round(t2 - t0, 3),

@@ -65,6 +65,9 @@ class FrameStream:
         self.ckpt, _backend, self.plan = seg.load("catenary")
         if self.plan.kind != "windows":
             raise ParameterError(f"streaming needs a frame-window model; '{self.ckpt.model_name}' wants {self.plan.kind}")
+        if self.plan.frame_stride != 1:
+            raise ParameterError(f"streaming labels frames as they arrive, all together; frame_stride "
+                                 f"{self.plan.frame_stride} applies to files only (use 1)")
         self.history: deque[tuple[int, PointCloud, float]] = deque()
         self.pending = 0  # frames at the end of the history not yet emitted
         self.latencies: list[float] = []

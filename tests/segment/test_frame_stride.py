@@ -1,0 +1,102 @@
+"""Frame interleaving for surveys recorded slower than the model was trained (``frame_stride``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from lidarinspect import io
+from lidarinspect.cli.main import app
+from lidarinspect.core.errors import ParameterError
+from lidarinspect.models.pretrained import resolve_checkpoint
+from lidarinspect.segment import SamplingPlan, Segmenter, label_stream, segment_file
+from lidarinspect.segment.stream import FrameStream
+
+
+@pytest.fixture(scope="module")
+def slow_survey(tmp_path_factory):
+    """A 150 m catenary survey at 0.4 m/s (a frame every 1.6 cm; the shipped model learnt 4 cm)."""
+    folder = tmp_path_factory.mktemp("slow")
+    result = CliRunner().invoke(app, ["simulate", "catenary", "--km", "0.15", "--speed", "0.4", "--seed", "424243",
+                                      "-o", str(folder)])
+    assert result.exit_code == 0, result.output
+    path = folder / "catenary-s424243.las"
+    return path, io.read(path)
+
+
+def _miou(truth: np.ndarray, pred: np.ndarray) -> float:
+    cm = np.bincount(truth.astype(np.int64) * 8 + pred, minlength=64).reshape(8, 8)
+    union = cm.sum(0) + cm.sum(1) - np.diag(cm)
+    return float(np.mean(np.diag(cm)[union > 0] / union[union > 0]))
+
+
+def test_each_sample_holds_the_frames_of_one_sub_survey(slow_survey):
+    _, cloud = slow_survey
+    frames = np.asarray(cloud.fields["frame"]).astype(np.int64)
+    spans = {}
+    for m in (1, 2, 3):
+        seg = Segmenter(model="robotnet-catenary", frame_stride=m)
+        plan = seg.load("catenary")[2]
+        assert plan.frame_stride == m
+        seen = np.zeros(len(cloud), np.int64)
+        groups, extent = set(), []
+        for idx, _centre in seg.samples(cloud, plan):
+            residue = np.unique(frames[idx] % m)
+            assert len(residue) == 1  # one sub-survey per sample
+            groups.add(int(residue[0]))
+            seen[np.unique(idx)] += 1
+            extent.append(np.ptp(cloud.xyz[idx, 2]))
+        assert groups == set(range(m)) and seen.min() == 1 and seen.max() == 1  # every point in exactly one sample
+        spans[m] = float(np.median(extent))
+    # a sub-survey has 1/m of the frames, so a window of the same point budget spans ~m times the track
+    assert spans[2] > 1.6 * spans[1] and spans[3] > 1.3 * spans[2]
+
+
+def test_labels_do_not_depend_on_chunks_or_tile_order(tmp_path, slow_survey):
+    path, cloud = slow_survey
+    seg = Segmenter(model="robotnet-catenary", frame_stride=2, batch_size=32)
+    a = segment_file(path, tmp_path / "a.las", seg=seg, chunk_size=1_000_000)
+    b = segment_file(path, tmp_path / "b.laz", seg=seg, chunk_size=3_333)
+    assert b["accuracy"] == a["accuracy"]
+    la, lb = io.read(tmp_path / "a.las"), io.read(tmp_path / "b.laz")
+    assert len(la) == len(cloud) and a["unlabelled"] == 0
+    assert np.array_equal(la.fields["label"], lb.fields["label"])
+    assert a["model"]["frame_stride"] == 2 and json.loads((tmp_path / "a.las.json").read_text())["model"]["frame_stride"] == 2
+    frames = cloud.fields["frame"]
+    tile = 2 * seg.load("catenary")[2].frames_per_window * 2  # tiles of 2 windows of each sub-survey
+    order = np.argsort(-(frames // tile), kind="stable")
+    shuffled = cloud[order]
+    assert len(np.unique(frames // tile)) >= 4
+    forward, _, _ = label_stream([cloud[i:i + 5000] for i in range(0, len(cloud), 5000)], seg, "catenary")
+    backward, _, _ = label_stream([shuffled[i:i + 2500] for i in range(0, len(cloud), 2500)], seg, "catenary",
+                                  tile_windows=2)
+    assert np.array_equal(backward, forward[order])
+    assert np.array_equal(forward, la.fields["label"])
+
+
+def test_interleaving_a_slow_survey_labels_it_better(slow_survey):
+    _, cloud = slow_survey
+    truth = np.asarray(cloud.fields["label"])
+    plain = Segmenter(model="robotnet-catenary").predict(cloud).labels
+    dealt = Segmenter(model="robotnet-catenary", frame_stride=2).predict(cloud).labels
+    assert _miou(truth, dealt.astype(np.int64)) > _miou(truth, plain.astype(np.int64)) + 0.01
+
+
+def test_a_bad_frame_stride_is_refused_where_it_cannot_apply(tmp_path, slow_survey):
+    path, _ = slow_survey
+    for bad in (0, 65, 1.5, True, "2"):
+        with pytest.raises(ParameterError, match="frame stride"):
+            Segmenter(frame_stride=bad)
+    blocks = SamplingPlan.from_contract(resolve_checkpoint("robotnet-building").contract)
+    assert blocks.with_frame_stride(3) == blocks  # block plans have no frames
+    with pytest.raises(ParameterError, match="frame_stride"):
+        FrameStream(Segmenter(model="robotnet-catenary", frame_stride=2))
+    result = CliRunner().invoke(app, ["segment", "--stream", str(path), "--frame-stride", "2"])
+    assert isinstance(result.exception, ParameterError) and "--frame-stride" in str(result.exception)
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "o.las"), "--frame-stride", "2",
+                                      "--no-progress"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "o.las.json").read_text())["model"]["frame_stride"] == 2
