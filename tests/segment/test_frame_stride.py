@@ -13,6 +13,7 @@ from lidarinspect.cli.main import app
 from lidarinspect.core.errors import ParameterError
 from lidarinspect.models.pretrained import resolve_checkpoint
 from lidarinspect.segment import SamplingPlan, Segmenter, label_stream, segment_file
+from lidarinspect.segment.files import frame_spacing
 from lidarinspect.segment.stream import FrameStream
 
 
@@ -100,3 +101,24 @@ def test_a_bad_frame_stride_is_refused_where_it_cannot_apply(tmp_path, slow_surv
                                       "--no-progress"])
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "o.las.json").read_text())["model"]["frame_stride"] == 2
+
+
+def test_frame_spacing_is_the_median_travel_per_frame():
+    frames = np.array([0, 0, 1, 2, 4, 4, 5])
+    travel = np.array([0.0, 0.002, 0.041, 0.080, 0.160, 0.162, 0.2])  # frame 3 missing: a gap of two frames
+    assert frame_spacing(frames, travel) == pytest.approx(0.04, abs=1e-3)
+    assert frame_spacing(np.zeros(5, int), np.arange(5.0)) is None
+
+
+def test_the_command_hints_at_the_frame_stride_for_a_slow_survey(tmp_path, slow_survey):
+    path, _ = slow_survey
+    runner = CliRunner()
+    plain = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "p.las"), "--no-progress"],
+                          env={"COLUMNS": "200"})
+    assert plain.exit_code == 0, plain.output
+    summary = json.loads((tmp_path / "p.las.json").read_text())
+    assert summary["frame_spacing_m"] == pytest.approx(0.016, abs=5e-4)
+    assert "--frame-stride 2" in " ".join(plain.output.split())
+    dealt = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "d.las"), "--no-progress",
+                                "--frame-stride", "2"], env={"COLUMNS": "200"})
+    assert dealt.exit_code == 0 and "--frame-stride" not in dealt.output

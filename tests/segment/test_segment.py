@@ -127,6 +127,7 @@ def test_segment_command_prints_the_summary(tmp_path, survey):
                                 env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert "contact wire" in result.output and "points/s" in result.output and "mIoU" in result.output
+    assert "--frame-stride" not in result.output  # 1 m/s: the shipped model's own frame spacing, no hint
     assert len(io.read(tmp_path / "o.laz")) == len(cloud)
 
 

@@ -95,6 +95,24 @@ def segment(
             tiles.close()
 
 
+#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz), and the spacing
+#: below which benchmarks/density_bench.py measured --frame-stride 2 labelling better
+TRAINED_SPACING, SLOW_SPACING = 0.04, 0.018
+
+
+def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
+    """A hint to use --frame-stride when the shipped catenary model labels a much denser survey."""
+    spacing = summary.get("frame_spacing_m")
+    if frame_stride != 1 or spacing is None or not 0 < spacing < SLOW_SPACING:
+        return None
+    if Path(summary["model"]["checkpoint"]).stem != "robotnet-catenary":
+        return None
+    stride = max(2, int(0.8 * TRAINED_SPACING / spacing))
+    return (f"note: this survey's frames are {100 * spacing:.1f} cm apart; robotnet-catenary learnt "
+            f"{100 * TRAINED_SPACING:.0f} cm (1 m/s at 25 Hz): --frame-stride {stride} labels such surveys better "
+            "(benchmarks/density_bench.py)")
+
+
 def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, format: str | None, chunk_size: int,
          progress: bool, console: Any, tiles: Any) -> None:
     from rich.console import Console
@@ -134,6 +152,9 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
                     row.append("–" if iou is None else f"{100 * iou:.2f}")
                 table.add_row(*row)
             console.print(table)
+            hint = _slow_survey_hint(summary, seg.frame_stride)
+            if hint:
+                console.print(hint)
             line = (f"{summary['points']:,} points in {summary['seconds']['total']:.1f} s "
                     f"({summary['points_per_second']:,.0f} points/s); summary {summary['output']}.json")
             if acc:

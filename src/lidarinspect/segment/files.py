@@ -35,7 +35,18 @@ from ._samples import window_tile_key
 from ._xy_tiles import label_xy_tiles
 from .engine import Segmenter, guess_scene
 
-__all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles"]
+__all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles", "frame_spacing"]
+
+
+def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:
+    """Median travel (m) between consecutive frames, from each frame's mean ``travel`` (eq. 7's z);
+    None with fewer than two frames. Shapes: frames (n,) int, travel (n,) float."""
+    ids, inv = np.unique(np.asarray(frames).astype(np.int64), return_inverse=True)
+    if len(ids) < 2:
+        return None
+    z = np.bincount(inv, weights=np.asarray(travel, np.float64)) / np.bincount(inv)
+    step = np.diff(z) / np.diff(ids)
+    return float(np.median(step))
 
 _CHUNKED_OUT = (".las", ".laz")
 
@@ -197,6 +208,7 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     scene = scene or seg.scene or guess_scene(first)
     ckpt, backend, plan = seg.load(scene)
     truth_field = "label" if "label" in first.fields else None
+    spacing = frame_spacing(seg._frames(first), first.xyz[:, 2]) if plan.kind == "windows" else None
     if plan.kind == "windows":
         labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows, on_points,
                                              engine=engine)
@@ -218,6 +230,7 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
                   "features": list(plan.features), "points_per_sample": plan.points,
                   **({"frame_stride": plan.frame_stride} if plan.kind == "windows" else {})},
         "backend": backend.name, "engine": getattr(engine, "name", "local"), "samples": samples,
+        **({"frame_spacing_m": round(spacing, 5)} if spacing is not None else {}),
         **summary_of(labels, ckpt.schema, truth),
         "seconds": {"label": round(t1 - t0, 3), "write": round(t2 - t1, 3), "total": round(t2 - t0, 3),
                     **{k: round(v, 3) for k, v in secs.items()}},
