@@ -95,9 +95,10 @@ def segment(
             tiles.close()
 
 
-#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz), and the spacing
-#: below which benchmarks/density_bench.py measured --frame-stride 2 labelling better
-TRAINED_SPACING, SLOW_SPACING = 0.04, 0.018
+#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz); the spacing below
+#: which benchmarks/density_bench.py measured a frame stride labelling better; the largest sub-survey
+#: spacing of the best stride it measured (2 at 1.6 cm, 3 at 1.2 and 1.0 cm, 1 from 2.0 cm up)
+TRAINED_SPACING, SLOW_SPACING, BEST_SUB_SPACING = 0.04, 0.018, 0.036
 
 
 def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
@@ -107,7 +108,7 @@ def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
         return None
     if Path(summary["model"]["checkpoint"]).stem != "robotnet-catenary":
         return None
-    stride = max(2, int(0.8 * TRAINED_SPACING / spacing))
+    stride = max(2, int(BEST_SUB_SPACING / spacing + 1e-6))
     return (f"note: this survey's frames are {100 * spacing:.1f} cm apart; robotnet-catenary learnt "
             f"{100 * TRAINED_SPACING:.0f} cm (1 m/s at 25 Hz): --frame-stride {stride} labels such surveys better "
             "(benchmarks/density_bench.py)")
