@@ -105,12 +105,12 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 
 
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
-           frame_stride: int = 1) -> dict:
+           frame_stride: int | str = "auto") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
     seg = Segmenter(threads=None, backend="torch" if every_slot else backend, batch_size=batch,
-                    frame_stride=frame_stride if case != "stream" else 1)
+                    frame_stride=frame_stride if case != "stream" else "auto")
     if every_slot:  # eager, but every slot of a topped-up sample evaluated (the form before distinct points)
         seg.load("building" if case == "building" else "catenary")[1].distinct = False
     t0 = time.perf_counter()
@@ -164,13 +164,14 @@ def main() -> None:
                    "and building cases (each a case of its own)")
     p.add_argument("--only", default="", help="comma-separated cases to run (default: all)")
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
-    p.add_argument("--frame-stride", type=int, default=1,
-                   help="catenary files: label every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
+    p.add_argument("--frame-stride", default="auto",
+                   help="catenary files: auto (the default) or N, every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
     p.add_argument("--child", nargs=8, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
         case, path, out, engine, frames, backend, batch, stride = args.child
-        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch), int(stride))))
+        print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch),
+                                stride if stride == "auto" else int(stride))))
         return
     paths = _prepare(args)
     sizes = [int(b) for b in args.batch_sizes.split(",")]

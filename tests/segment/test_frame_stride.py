@@ -12,8 +12,9 @@ from lidarinspect import io
 from lidarinspect.cli.main import app
 from lidarinspect.core.errors import ParameterError
 from lidarinspect.models.pretrained import resolve_checkpoint
+from lidarinspect.preprocess.tiling import auto_frame_stride, frame_spacing
 from lidarinspect.segment import SamplingPlan, Segmenter, label_stream, segment_file
-from lidarinspect.segment.files import frame_spacing
+from lidarinspect.segment._samples import window_samples
 from lidarinspect.segment.stream import FrameStream
 
 
@@ -81,7 +82,7 @@ def test_labels_do_not_depend_on_chunks_or_tile_order(tmp_path, slow_survey):
 def test_interleaving_a_slow_survey_labels_it_better(slow_survey):
     _, cloud = slow_survey
     truth = np.asarray(cloud.fields["label"])
-    plain = Segmenter(model="robotnet-catenary").predict(cloud).labels
+    plain = Segmenter(model="robotnet-catenary", frame_stride=1).predict(cloud).labels
     dealt = Segmenter(model="robotnet-catenary", frame_stride=2).predict(cloud).labels
     assert _miou(truth, dealt.astype(np.int64)) > _miou(truth, plain.astype(np.int64)) + 0.01
 
@@ -113,12 +114,56 @@ def test_frame_spacing_is_the_median_travel_per_frame():
 def test_the_command_hints_at_the_frame_stride_for_a_slow_survey(tmp_path, slow_survey):
     path, _ = slow_survey
     runner = CliRunner()
-    plain = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "p.las"), "--no-progress"],
-                          env={"COLUMNS": "200"})
+    plain = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "p.las"), "--no-progress",
+                                "--frame-stride", "1"], env={"COLUMNS": "200"})
     assert plain.exit_code == 0, plain.output
     summary = json.loads((tmp_path / "p.las.json").read_text())
     assert summary["frame_spacing_m"] == pytest.approx(0.016, abs=5e-4)
     assert "--frame-stride 2" in " ".join(plain.output.split())
-    dealt = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "d.las"), "--no-progress",
-                                "--frame-stride", "2"], env={"COLUMNS": "200"})
-    assert dealt.exit_code == 0 and "--frame-stride" not in dealt.output
+    auto = runner.invoke(app, ["segment", str(path), "-o", str(tmp_path / "d.las"), "--no-progress"],
+                         env={"COLUMNS": "200"})
+    assert auto.exit_code == 0 and "--frame-stride" not in auto.output  # the default picks the stride itself
+    assert json.loads((tmp_path / "d.las.json").read_text())["model"]["frame_stride"] == "auto"
+    bad = runner.invoke(app, ["segment", str(path), "--frame-stride", "fast"])
+    assert isinstance(bad.exception, ParameterError) and "--frame-stride" in str(bad.exception)
+
+
+def test_the_auto_rule_follows_the_measured_best_strides():
+    trained = 0.04  # robotnet-catenary: 1 m/s at 25 Hz
+    picks = {v: auto_frame_stride(0.04 * v, trained) for v in (1.0, 0.7, 0.5, 0.4, 0.3, 0.25, 0.05)}
+    assert picks == {1.0: 1, 0.7: 1, 0.5: 1, 0.4: 2, 0.3: 3, 0.25: 3, 0.05: 4}  # density_bench.py's best; at most 4
+    assert auto_frame_stride(None, trained) == auto_frame_stride(0.01, None) == 1
+
+
+def test_auto_picks_the_stride_per_stretch_of_track_from_the_frames(slow_survey):
+    _, cloud = slow_survey
+    auto = Segmenter(model="robotnet-catenary")  # frame_stride='auto' is the default
+    assert auto.frame_stride == "auto" and auto.load("catenary")[2].trained_spacing == pytest.approx(0.04)
+    two = Segmenter(model="robotnet-catenary", frame_stride=2)
+    assert np.array_equal(auto.predict(cloud).labels, two.predict(cloud).labels)  # 1.6 cm frames: 2
+    # the robot at 1 m/s for the first half: frames 2.5 times as far apart there, so stride 1 there
+    frames = np.asarray(cloud.fields["frame"]).astype(np.int64)
+    xyz = cloud.xyz.copy()
+    half = frames < frames.max() // 2
+    xyz[half, 2] *= 2.5
+    xyz[~half, 2] += xyz[half, 2].max() - cloud.xyz[half, 2].max()
+    plan = auto.load("catenary")[2]
+    unit = frames // (plan.frames_per_window * 4)
+    checked = {1: 0, 2: 0}
+    for idx, _centre in window_samples(xyz, frames, plan, 0):
+        steps = np.unique(np.diff(np.unique(frames[idx])))
+        if len(steps) == 0:
+            continue
+        if unit[idx[0]] < unit[half].max():  # fast stretch: consecutive frames together
+            assert steps.min() == 1
+            checked[1] += 1
+        elif unit[idx[0]] > unit[half].max():  # slow stretch: every other frame
+            assert steps.min() == 2
+            checked[2] += 1
+    assert min(checked.values()) >= 5
+    # a model whose contract does not say its frame spacing: 'auto' deals nothing
+    blind = SamplingPlan(**{**plan.__dict__, "trained_spacing": None})
+    plain = SamplingPlan(**{**plan.__dict__, "frame_stride": 1})
+    a = [i.tolist() for i, _ in window_samples(cloud.xyz, frames, blind, 0)]
+    b = [i.tolist() for i, _ in window_samples(cloud.xyz, frames, plain, 0)]
+    assert a == b

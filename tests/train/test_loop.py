@@ -83,6 +83,7 @@ def test_fit_writes_log_and_checkpoints_with_their_contract(sim_dir, tmp_path):
     c = ckpt.contract
     assert c["model"] == {"name": "robotnet", "kwargs": {"num_classes": 8, "in_channels": 3, "k": 8}}
     assert c["points_per_sample"] == 64 and c["normalization"]["recenter"] == "travel"  # auto: a catenary manifest
+    assert c["normalization"]["frame_spacing_m"] == pytest.approx(0.04, abs=1e-3)  # 1 m/s at 25 Hz
     assert c["data"]["scenes"] == {"train": ["cat-1"], "val": ["cat-2"], "test": []}
     assert c["data"]["source"] == "manifest" and c["data"]["kind"] == "catenary"
     assert c["metrics"]["best_val_miou"] == pytest.approx(res.best_miou)

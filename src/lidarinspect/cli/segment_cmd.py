@@ -22,6 +22,19 @@ BLOCK_STRIDE_HELP = ("Building (block) models: metres between overlapping x-y bl
                      "model time), model (the checkpoint's own stride: fastest) or a number.")
 
 
+def parse_frame_stride(text: str) -> int | str:
+    """``--frame-stride``: 'auto' or a whole number of frames >= 1."""
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 64:
+        raise ParameterError(f"--frame-stride must be auto or an integer from 1 to 64, got {text!r}")
+    return value
+
+
 def parse_block_stride(text: str) -> float | str | None:
     """``--block-stride``: 'auto', 'model' (None: the checkpoint's stride) or metres."""
     if text in ("auto", "model"):
@@ -58,14 +71,15 @@ def segment(
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
                                       "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
-    frame_stride: Annotated[int, typer.Option(help="Catenary files: label every N-th frame as one "
+    frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "
-                                              "(the shipped model: 1 m/s at 25 Hz; 2 for 0.4–0.5 m/s).")] = 1,
+                                              "(the shipped model: 1 m/s at 25 Hz); auto: N from the frame spacing "
+                                              "of each stretch of track (1 from 2 cm up, 2 at 1.6 cm, 3 at 1-1.2 cm).")] = "auto",
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
     if stream is not None:
-        if frame_stride != 1:
+        if frame_stride not in ("1", "auto"):
             raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
         _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta)
         return
@@ -81,7 +95,8 @@ def segment(
     if engine not in ("local", "dask"):
         raise ParameterError(f"--engine must be local or dask, got {engine!r}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
-                    tta=tta, block_stride=parse_block_stride(block_stride), frame_stride=frame_stride)
+                    tta=tta, block_stride=parse_block_stride(block_stride),
+                    frame_stride=parse_frame_stride(frame_stride))
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":
@@ -95,10 +110,9 @@ def segment(
             tiles.close()
 
 
-#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz); the spacing below
-#: which benchmarks/density_bench.py measured a frame stride labelling better; the largest sub-survey
-#: spacing of the best stride it measured (2 at 1.6 cm, 3 at 1.2 and 1.0 cm, 1 from 2.0 cm up)
-TRAINED_SPACING, SLOW_SPACING, BEST_SUB_SPACING = 0.04, 0.018, 0.036
+#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz), and the spacing
+#: below which benchmarks/density_bench.py measured a frame stride > 1 labelling better
+TRAINED_SPACING, SLOW_SPACING = 0.04, 0.018
 
 
 def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
@@ -108,7 +122,9 @@ def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
         return None
     if Path(summary["model"]["checkpoint"]).stem != "robotnet-catenary":
         return None
-    stride = max(2, int(BEST_SUB_SPACING / spacing + 1e-6))
+    from ..preprocess.tiling import auto_frame_stride
+
+    stride = max(2, auto_frame_stride(spacing, TRAINED_SPACING))
     return (f"note: this survey's frames are {100 * spacing:.1f} cm apart; robotnet-catenary learnt "
             f"{100 * TRAINED_SPACING:.0f} cm (1 m/s at 25 Hz): --frame-stride {stride} labels such surveys better "
             "(benchmarks/density_bench.py)")

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from ..core.errors import ParameterError
-from ..preprocess.tiling import adaptive_windows, window_starts
+from ..preprocess.tiling import adaptive_windows, frame_spacing, window_starts
 from ._base import PointDataset, check_int
 from ._source import Scene
 
@@ -100,6 +100,7 @@ class CatenaryWindows(PointDataset):
         self.adaptive = bool(adaptive)
         self.frames_per_window = check_int(self.owner, "frames_per_window", frames_per_window, 1)
         self.stride = self.frames_per_window if stride is None else check_int(self.owner, "stride", stride, 1)
+        self._spacing: dict[str, float | None] = {}
         super().__init__(
             manifest_or_folder, split, points=points, features=features, augment=augment,
             seed=seed, cache=cache, skip_unlabelled=skip_unlabelled, min_points=min_points,
@@ -114,6 +115,13 @@ class CatenaryWindows(PointDataset):
         order = np.argsort(frame, kind="stable")
         scene.extra["order"] = order
         scene.extra["frames"] = frame[order]
+        self._spacing[scene.id] = frame_spacing(frame, scene.xyz[:, 2])
+
+    def frame_spacing(self) -> float | None:
+        """Median travel (m) per frame over this split's scenes (None if no scene has two frames):
+        recorded in a checkpoint's contract so that segmenting can match a survey's density to it."""
+        values = [v for v in self._spacing.values() if v is not None]
+        return float(np.median(values)) if values else None
 
     def _index(self, scene: Scene) -> list[tuple]:
         frames = scene.extra["frames"]

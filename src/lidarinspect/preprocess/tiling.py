@@ -13,7 +13,32 @@ import math
 
 import numpy as np
 
-__all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk"]
+__all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk", "frame_spacing", "auto_frame_stride",
+           "MAX_FRAME_STRIDE"]
+
+#: the largest frame stride ``auto_frame_stride`` picks
+MAX_FRAME_STRIDE = 4
+
+
+def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:
+    """Median travel (m) between consecutive frames, from each frame's mean ``travel`` (eq. 7's z);
+    None with fewer than two frames. Shapes: frames (n,) int, travel (n,) float."""
+    ids, inv = np.unique(np.asarray(frames).astype(np.int64), return_inverse=True)
+    if len(ids) < 2:
+        return None
+    z = np.bincount(inv, weights=np.asarray(travel, np.float64)) / np.bincount(inv)
+    return float(np.median(np.diff(z) / np.diff(ids)))
+
+
+def auto_frame_stride(spacing: float | None, trained: float | None) -> int:
+    """The frame stride that suits a survey whose frames are ``spacing`` m apart, for a model
+    trained on frames ``trained`` m apart: the largest m (at most :data:`MAX_FRAME_STRIDE`) whose
+    sub-surveys have frames at most 0.9 × ``trained`` apart, else 1 (the rule
+    ``benchmarks/density_bench.py`` measured for robotnet-catenary: 4 cm learnt; 1 from 2 cm up,
+    2 at 1.6 cm, 3 at 1.0–1.2 cm). 1 when either spacing is unknown."""
+    if not spacing or not trained or spacing <= 0 or trained <= 0:
+        return 1
+    return int(min(MAX_FRAME_STRIDE, max(1, math.floor(0.9 * trained / spacing + 1e-6))))
 
 
 def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[int, int]]:

@@ -21,7 +21,9 @@ class SamplingPlan:
     ``kind`` 'windows': windows of ``frames_per_window`` frames (``adaptive``: also cut by
     ``points``), stepping by ``stride`` frames, recentred per ``recenter``; with ``frame_stride``
     m > 1 the frames are first dealt into m interleaved sub-surveys (frame f goes to f mod m, as
-    its frame f // m), each cut into windows of its own. ``kind`` 'blocks':
+    its frame f // m), each cut into windows of its own; ``'auto'`` decides m per aligned run of
+    ``MAX_FRAME_STRIDE`` window widths from that run's own frame spacing and ``trained_spacing``
+    (the contract's ``normalization.frame_spacing_m``; without it 'auto' is 1). ``kind`` 'blocks':
     ``block_size`` m squares stepping by ``stride`` m, recentred on the block centre in x, y
     and the scene floor in z.
     """
@@ -35,7 +37,8 @@ class SamplingPlan:
     recenter: str = "centroid"
     stride: float | None = None
     block_size: float = 1.0
-    frame_stride: int = 1
+    frame_stride: int | str = 1
+    trained_spacing: float | None = None
 
     @classmethod
     def from_contract(cls, contract: dict[str, Any]) -> SamplingPlan:
@@ -60,16 +63,18 @@ class SamplingPlan:
                   "intensity_scale": float(norm.get("intensity_scale", 1.0))}
         if kind == "windows":
             width = int(norm.get("frames_per_window", 8))
+            spacing = norm.get("frame_spacing_m")
             return cls(frames_per_window=width, adaptive=bool(norm.get("adaptive", False)), recenter=recenter,
-                       stride=float(norm.get("stride") or width), **common)
+                       stride=float(norm.get("stride") or width),
+                       trained_spacing=float(spacing) if spacing else None, **common)
         size = float(norm.get("block_size", 1.0))
         return cls(block_size=size, stride=float(norm.get("stride", size)), **common)
 
-    def with_frame_stride(self, stride: int) -> SamplingPlan:
-        """This plan with every ``stride``-th frame in one sub-survey (1: all frames together).
-        Block plans are returned unchanged (they have no frames)."""
-        if isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 64:
-            raise ParameterError(f"frame stride must be an integer from 1 to 64, got {stride!r}")
+    def with_frame_stride(self, stride: int | str) -> SamplingPlan:
+        """This plan with every ``stride``-th frame in one sub-survey (1: all frames together;
+        'auto': see the class docstring). Block plans are returned unchanged (they have no frames)."""
+        if stride != "auto" and (isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 64):
+            raise ParameterError(f"frame stride must be 'auto' or an integer from 1 to 64, got {stride!r}")
         return self if self.kind != "windows" else replace(self, frame_stride=stride)
 
     def with_block_stride(self, stride: float | str | None) -> SamplingPlan:

@@ -16,7 +16,15 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..preprocess.tiling import adaptive_windows, block_edges, cover_chunk, window_starts
+from ..preprocess.tiling import (
+    MAX_FRAME_STRIDE,
+    adaptive_windows,
+    auto_frame_stride,
+    block_edges,
+    cover_chunk,
+    frame_spacing,
+    window_starts,
+)
 from ._plan import SamplingPlan
 
 __all__ = ["window_samples", "block_samples", "block_grid", "window_tile_key"]
@@ -30,20 +38,44 @@ def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarra
 
 def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) -> np.ndarray:
     """The tile number of every point: aligned runs of ``tile_windows`` window widths (of each
-    interleaved sub-survey: ``frame_stride`` times as many frames)."""
-    return np.floor_divide(frame, plan.frames_per_window * plan.frame_stride * tile_windows)
+    interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's)."""
+    return np.floor_divide(frame, plan.frames_per_window * _unit_strides(plan) * tile_windows)
+
+
+def _unit_strides(plan: SamplingPlan) -> int:
+    return MAX_FRAME_STRIDE if plan.frame_stride == "auto" else int(plan.frame_stride)
+
+
+def _key(seed: int, m: int, r: int) -> list[int]:
+    return [seed] if m == 1 else [seed, m, r]
 
 
 def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``).
-    With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m."""
-    m = plan.frame_stride
+    With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m;
+    with 'auto', m is decided for each aligned run of ``MAX_FRAME_STRIDE`` window widths from the
+    frame spacing of its own points (so a tile, which holds whole runs, always decides alike)."""
+    if plan.frame_stride != "auto":
+        yield from _dealt(xyz, frame, np.arange(len(frame)), plan, int(plan.frame_stride), seed)
+        return
+    unit = frame // (plan.frames_per_window * MAX_FRAME_STRIDE)
+    order = np.argsort(unit, kind="stable")
+    for rows in np.split(order, np.flatnonzero(np.diff(unit[order])) + 1):
+        if len(rows) == 0:
+            continue
+        m = auto_frame_stride(frame_spacing(frame[rows], xyz[rows, 2]), plan.trained_spacing)
+        yield from _dealt(xyz, frame[rows], rows, plan, m, seed)
+
+
+def _dealt(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan, m: int,
+           seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The windows of the points ``rows`` (frames ``frame``) dealt into ``m`` sub-surveys."""
     if m == 1:
-        yield from _frame_windows(xyz, frame, np.arange(len(frame)), plan, [seed])
+        yield from _frame_windows(xyz, frame, rows, plan, _key(seed, 1, 0))
         return
     for r in range(m):
-        own = np.flatnonzero(frame % m == r)
-        yield from _frame_windows(xyz, frame[own] // m, own, plan, [seed, m, r])
+        own = frame % m == r
+        yield from _frame_windows(xyz, frame[own] // m, rows[own], plan, _key(seed, m, r))
 
 
 def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan,

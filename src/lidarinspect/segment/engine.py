@@ -84,14 +84,18 @@ class Segmenter:
             than the model's training data, so that each sub-survey has about the frame spacing the
             model was trained on (the shipped ``robotnet-catenary``: 4 cm, 1 m/s at 25 Hz; 2 lifted mIoU
             from 81.85 to 85.16 % on a 0.4 m/s survey, but lowered it at 0.5 m/s and above: see
-            ``benchmarks/density_bench.py``). 1: all frames together.
+            ``benchmarks/density_bench.py``). 1: all frames together. ``'auto'`` (the default): the
+            stride that rule measured (each sub-survey's frames at most 0.9 × the model's training
+            spacing apart), decided for each aligned run of 4 windows from its own frames, so it
+            follows a robot that changes speed and no chunk or tile boundary changes it; 1 for a
+            model whose contract does not record its ``frame_spacing_m``, and in streaming.
             Block (building) models are not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int = 1) -> None:
+                 frame_stride: int | str = "auto") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:

@@ -31,22 +31,13 @@ from ..core.metrics import ConfusionMatrix
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..io.las import LasChunkWriter
+from ..preprocess.tiling import frame_spacing
 from ._samples import window_tile_key
 from ._xy_tiles import label_xy_tiles
 from .engine import Segmenter, guess_scene
 
-__all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles", "frame_spacing"]
+__all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles"]
 
-
-def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:
-    """Median travel (m) between consecutive frames, from each frame's mean ``travel`` (eq. 7's z);
-    None with fewer than two frames. Shapes: frames (n,) int, travel (n,) float."""
-    ids, inv = np.unique(np.asarray(frames).astype(np.int64), return_inverse=True)
-    if len(ids) < 2:
-        return None
-    z = np.bincount(inv, weights=np.asarray(travel, np.float64)) / np.bincount(inv)
-    step = np.diff(z) / np.diff(ids)
-    return float(np.median(step))
 
 _CHUNKED_OUT = (".las", ".laz")
 

@@ -65,7 +65,7 @@ class FrameStream:
         self.ckpt, _backend, self.plan = seg.load("catenary")
         if self.plan.kind != "windows":
             raise ParameterError(f"streaming needs a frame-window model; '{self.ckpt.model_name}' wants {self.plan.kind}")
-        if self.plan.frame_stride != 1:
+        if self.plan.frame_stride not in (1, "auto"):  # 'auto': streaming always labels all frames together
             raise ParameterError(f"streaming labels frames as they arrive, all together; frame_stride "
                                  f"{self.plan.frame_stride} applies to files only (use 1)")
         self.history: deque[tuple[int, PointCloud, float]] = deque()

@@ -152,7 +152,8 @@ def build_data(cfg: TrainConfig) -> DataBundle:
         val = None
     if dataset == "windows":
         norm = {"dataset": "CatenaryWindows", "recenter": recenter, "frames_per_window": cfg.frames_per_window,
-                "stride": cfg.window_stride or cfg.frames_per_window, "adaptive": cfg.adaptive_windows}
+                "stride": cfg.window_stride or cfg.frames_per_window, "adaptive": cfg.adaptive_windows,
+                "frame_spacing_m": train.frame_spacing()}
     else:
         norm = {"dataset": "RoomBlocks", "recenter": "block centre in x, y; room floor (min z) in z",
                 "block_size": cfg.block_size, "stride": cfg.block_stride}
