@@ -38,7 +38,6 @@ from .engine import Segmenter, guess_scene
 
 __all__ = ["segment_file", "label_stream", "summary_of", "LocalTiles"]
 
-
 _CHUNKED_OUT = (".las", ".laz")
 
 
