@@ -170,8 +170,10 @@ def main() -> None:
     args = p.parse_args()
     if args.child:
         case, path, out, engine, frames, backend, batch, stride = args.child
+        from lidarinspect.cli.segment_cmd import parse_frame_stride
+
         print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch),
-                                stride if stride == "auto" else int(stride))))
+                                parse_frame_stride(stride))))
         return
     paths = _prepare(args)
     sizes = [int(b) for b in args.batch_sizes.split(",")]

@@ -7,11 +7,18 @@ from typing import Any
 
 from ..core.errors import ParameterError
 
-__all__ = ["SamplingPlan"]
+__all__ = ["SamplingPlan", "check_frame_stride"]
 
 _WINDOWS = ("windows", "CatenaryWindows", "catenary")
 _BLOCKS = ("blocks", "RoomBlocks", "building", "s3dis")
 _RECENTER = {"centroid": "centroid", "window centroid": "centroid", "travel": "travel"}
+
+
+def check_frame_stride(stride: Any) -> int | str:
+    """``stride`` if it is 'auto' or an integer from 1 to 64, else a :class:`ParameterError`."""
+    if stride != "auto" and (isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 64):
+        raise ParameterError(f"frame stride must be 'auto' or an integer from 1 to 64, got {stride!r}")
+    return stride
 
 
 @dataclass(frozen=True)
@@ -73,8 +80,7 @@ class SamplingPlan:
     def with_frame_stride(self, stride: int | str) -> SamplingPlan:
         """This plan with every ``stride``-th frame in one sub-survey (1: all frames together;
         'auto': see the class docstring). Block plans are returned unchanged (they have no frames)."""
-        if stride != "auto" and (isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 64):
-            raise ParameterError(f"frame stride must be 'auto' or an integer from 1 to 64, got {stride!r}")
+        stride = check_frame_stride(stride)
         return self if self.kind != "windows" else replace(self, frame_stride=stride)
 
     def with_block_stride(self, stride: float | str | None) -> SamplingPlan:

@@ -24,7 +24,7 @@ from ..core.schema import IGNORE, ClassSchema
 from ..deploy import ALIASES, BACKENDS, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..preprocess.features import mirror_x, model_features
-from ._plan import SamplingPlan
+from ._plan import SamplingPlan, check_frame_stride
 from ._samples import block_samples, window_samples
 
 __all__ = ["Segmenter", "Prediction", "guess_scene", "SCENES"]
@@ -111,8 +111,7 @@ class Segmenter:
                 isinstance(block_stride, int | float) and block_stride > 0):
             raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
         self.block_stride = block_stride
-        SamplingPlan("windows", 1, ("xyz",)).with_frame_stride(frame_stride)  # refuses a bad stride here
-        self.frame_stride = frame_stride
+        self.frame_stride = check_frame_stride(frame_stride)
         self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
 
     def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
