@@ -7,7 +7,12 @@ import pytest
 import torch
 
 from lidarinspect.models import create_model
-from lidarinspect.models.segments import Segments, distinct_rows, forward_distinct
+from lidarinspect.models.segments import (
+    Segments,
+    distinct_neighbours,
+    distinct_rows,
+    forward_distinct,
+)
 from lidarinspect.preprocess.tiling import cover_chunk
 
 
@@ -65,11 +70,18 @@ def test_models_without_segments_run_as_usual():
         assert torch.equal(forward_distinct(pointnet, batch), pointnet(batch))
 
 
-def test_a_batch_with_few_copies_is_the_plain_forward(net):
-    batch = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(1))
-    batch[:, -3:] = batch[:, :3]  # 6 copies in 128 slots: below MIN_COPIES
+def test_a_sample_gets_the_same_output_whatever_shares_its_batch(net):
+    """Batches with and without copies take the same path: a sample's output does not depend on
+    its companions (with ties in distance, the padded and the distinct search may differ)."""
+    plain = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(1))
+    quantised = torch.round(topped_up_batch([40, 64, 25], points=64, seed=2) * 100) / 100  # ties
+    batch = torch.cat([plain, quantised])
     with torch.inference_mode():
-        assert torch.equal(forward_distinct(net, batch), net(batch))
+        together = forward_distinct(net, batch)
+        for i in range(len(batch)):
+            alone = forward_distinct(net, batch[i:i + 1])
+            torch.testing.assert_close(alone[0], together[i], atol=1e-5, rtol=1e-5)
+            assert torch.equal(alone[0].argmax(-1), together[i].argmax(-1))
 
 
 def test_neighbours_of_a_query_subset_are_the_full_rows(net):
@@ -79,3 +91,20 @@ def test_neighbours_of_a_query_subset_are_the_full_rows(net):
     torch.testing.assert_close(net.neighbours(xyz, xyz[:, some]), full[:, some], rtol=0, atol=0)
     tiny = topped_up_batch([5], points=9)  # fewer points than k: rows padded alike
     torch.testing.assert_close(net.neighbours(tiny, tiny[:, :2]), net.neighbours(tiny)[:, :2], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("sizes,points", [([90, 128, 7], 128), ([3], 9), ([5, 12], 12)])
+def test_distinct_neighbours_are_the_padded_rows(net, sizes, points):
+    """The kNN rows searched among the distinct points, each repeated by its copies, are the
+    padded samples' rows mapped to distinct points (also with fewer points, or slots, than k)."""
+    batch = topped_up_batch(sizes, points=points, seed=3)
+    b, n, _ = batch.shape
+    first, inverse = distinct_rows(batch.numpy())
+    padded = net.neighbours(batch).reshape(b * n, -1)  # (slots, k) slot ids within each sample
+    slot = torch.arange(b * n).reshape(b, n, 1) // n * n  # sample offset of every slot
+    expected = torch.from_numpy(inverse)[(padded + slot.reshape(-1, 1))[torch.from_numpy(first)]]
+    flat = batch.reshape(b * n, 3)[torch.from_numpy(first)].unsqueeze(0)
+    bounds = np.searchsorted(first // n, np.arange(b + 1))
+    got = distinct_neighbours(net, flat, np.bincount(inverse), bounds)
+    assert got.shape == (len(first), net.k)
+    assert torch.equal(got, expected)

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["Segments", "distinct_rows", "forward_distinct"]
+__all__ = ["Segments", "distinct_rows", "distinct_neighbours", "forward_distinct"]
 
 
 @dataclass(frozen=True)
@@ -74,19 +74,43 @@ def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(firsts), np.concatenate(inverses)
 
 
-#: the share of a batch's slots that must be copies before the distinct form pays for its
-#: bookkeeping (index maps, per-sample pooling by scatter); below it the padded forward runs
-MIN_COPIES = 0.1
+def distinct_neighbours(model: torch.nn.Module, xyz: torch.Tensor, weight: np.ndarray, bounds: np.ndarray,
+                        ) -> torch.Tensor:
+    """The kNN rows the padded samples would give, found among each sample's distinct points.
+
+    In a padded sample a point with w copies fills w consecutive ranks of every neighbour list
+    (its copies lie at the same distance), so each row of ``model.neighbours`` on the distinct
+    points, each neighbour repeated by its count and cut at k, is the padded row mapped to
+    distinct points (up to the order of points at exactly equal distances). The search then
+    runs over the distinct points only, not over every slot.
+
+    Shapes: xyz (1, M, 3) the distinct points of the samples end to end; weight (M,) copies of
+    each; bounds (S + 1,) where each sample starts in the row → (M, k) indices into the row.
+    """
+    k = int(model.k)
+    ranks = torch.arange(k, device=xyz.device)
+    w = torch.from_numpy(np.ascontiguousarray(weight, dtype=np.int64)).to(xyz.device)
+    rows = []
+    for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        if hi <= lo:
+            continue
+        near = model.neighbours(xyz[:, lo:hi])[0]  # (q, k) nearest distinct points, padded when q < k
+        ends = w[lo:hi][near].cumsum(-1)  # ranks each neighbour fills in the padded row end here
+        pos = torch.searchsorted(ends, ranks.expand(len(near), k).contiguous(), right=True)
+        rows.append(near.gather(1, pos.clamp_max_(k - 1)) + lo)
+    return torch.cat(rows)
 
 
 def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tensor:
     """``model(points)`` evaluated once per distinct point of each sample.
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
-    (RobotNet) whose batch repeats points (at least :data:`MIN_COPIES` of its slots); any other
-    model, or a batch with fewer copies, runs ``model(points)`` as usual. The kNN rows are those
-    of ``model.neighbours`` on the padded samples, computed for the distinct points only (a copy's
-    row is its original's).
+    (RobotNet); any other model runs ``model(points)`` as usual. The kNN rows are those of
+    ``model.neighbours`` on the padded samples, searched among the distinct points only
+    (:func:`distinct_neighbours`; a copy's row is its original's). Every batch takes this path,
+    also one without copies (it costs what the padded forward costs there), so a sample's labels
+    never depend on the samples it shares a batch with: where points lie at exactly equal
+    distances (quantised coordinates), the two searches may order them differently.
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
     """
@@ -95,20 +119,10 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tens
     b, n, c = points.shape
     host = points.detach().cpu().numpy()
     first, inverse = distinct_rows(host)
-    if len(first) > (1.0 - MIN_COPIES) * b * n:
-        return model(points)
     sample = first // n
-    # the kNN rows of the distinct points only (a copy's row is its original's)
-    xyz = points[..., :3].contiguous()
-    bounds = np.searchsorted(sample, np.arange(b + 1))
-    rows = []
-    for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
-        own = torch.from_numpy(first[lo:hi] - i * n).to(points.device)
-        rows.append(model.neighbours(xyz[i:i + 1], xyz[i:i + 1, own])[0])
-    picked = torch.cat(rows).cpu().numpy() + (sample * n)[:, None]  # (M, k) slot ids
-    row_idx = inverse[picked]  # (M, k): each distinct point's neighbours, as distinct points
     weight = np.bincount(inverse, minlength=len(first))
-    segments = Segments.from_arrays(sample, weight, b, device=points.device)
     flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
-    out = model.forward_with_neighbours(flat, torch.from_numpy(row_idx).to(points.device).unsqueeze(0), segments)
+    row_idx = distinct_neighbours(model, flat[..., :3].contiguous(), weight, np.searchsorted(sample, np.arange(b + 1)))
+    segments = Segments.from_arrays(sample, weight, b, device=points.device)
+    out = model.forward_with_neighbours(flat, row_idx.unsqueeze(0), segments)
     return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)
