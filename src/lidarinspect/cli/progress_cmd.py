@@ -21,7 +21,7 @@ def progress(
     scan_labels: Annotated[str, typer.Option(help="Scan classes from: auto (the scan's labels, else the model), model, file, none.")] = "auto",
     reference_labels: Annotated[str, typer.Option(help="Reference classes from: design (its own), model (seed 001).")] = "design",
     model: Annotated[str, typer.Option(help="Indoor model for --scan-labels/--reference-labels model.")] = "auto",
-    backend: Annotated[str, typer.Option(help="Inference backend (torch, torch-compile, onnxruntime, openvino, auto).")] = "torch",
+    backend: Annotated[str, typer.Option(help="Inference backend (torch, torch-compile, torch-aot, onnxruntime, openvino, auto).")] = "torch",
     trajectory: Annotated[str, typer.Option(help="Sensor positions for the visibility analysis: a file (.npz poses, "
                                             ".npy/.csv x y z), 'auto' (<scan>.poses.npz beside the scan) or 'none'.")] = "auto",
     spacing: Annotated[float, typer.Option(help="Reference sampling spacing for mesh / IFC / URDF designs, m.")] = 0.02,

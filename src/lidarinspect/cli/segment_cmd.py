@@ -55,7 +55,7 @@ def segment(
     scene: Annotated[str | None, typer.Option(help="catenary | building (default: guessed from the data).")] = None,
     model: Annotated[str, typer.Option(help="'auto' (the shipped model for the scene), a pretrained name or a checkpoint.")] = "auto",
     format: Annotated[str | None, typer.Option("--format", help="Output format extension (default: the input's).")] = None,
-    backend: Annotated[str, typer.Option(help="Inference backend: torch (eager), torch-compile (a one-off ~25 s compilation, needs a C++ compiler), onnxruntime, openvino, openvino-bf16 (not label-exact), tvm (the library `lidarinspect compile` tuned; untuned it is slow), or auto (the fastest that matches eager).")] = "torch",
+    backend: Annotated[str, typer.Option(help="Inference backend: torch (eager), torch-compile (a one-off ~25 s compilation, needs a C++ compiler), torch-aot (the fastest here: compiled once per machine, ~1 min, then cached; needs a C++ compiler), onnxruntime, openvino, openvino-bf16 (not label-exact), tvm (the library `lidarinspect compile` tuned; untuned it is slow), or auto (the fastest that matches eager).")] = "torch",
     batch_size: Annotated[int, typer.Option(help="Samples per forward pass (8 is fastest on a CPU).")] = 8,
     chunk_size: Annotated[int, typer.Option(help="Points read per chunk (bounded memory).")] = 1_000_000,
     threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,

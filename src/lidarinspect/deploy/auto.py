@@ -26,10 +26,20 @@ from ._cache import cache_root, model_key
 __all__ = ["AutoBackend", "CANDIDATES", "TOLERANCE"]
 
 #: backends raced by 'auto' (torch-compile only when asked: its first compilation is slow; tvm
-#: joins when the model was tuned for this machine and shape)
+#: joins when the model was tuned for this machine and shape, torch-aot when its package is cached)
 CANDIDATES = ("torch", "onnxruntime", "openvino")
 #: max |Δ log-probability| against eager for a float32 backend to keep parity
 TOLERANCE = 1e-4
+
+
+def _compiled_aot(model: Any, shape: tuple[int, int, int], candidates: tuple[str, ...]) -> tuple[str, ...]:
+    """('torch-aot',) when this model's AOTInductor package is already in the cache (a first
+    `--backend torch-aot` run compiles it, ~1 min: too slow to start from a race)."""
+    if "torch-aot" in candidates or not getattr(model, "supports_segments", False):
+        return ()
+    from .aot_backend import aot_package_path
+
+    return ("torch-aot",) if aot_package_path(model, shape[2]).is_file() else ()
 
 
 def _tuned_tvm(model: Any, shape: tuple[int, int, int], candidates: tuple[str, ...]) -> tuple[str, ...]:
@@ -91,10 +101,15 @@ class AutoBackend:
         self._built = built
         return {"chosen": best, "shape": list(shape), "ms": timings, "parity": parity, "skipped": skipped}
 
+    def _race_candidates(self, shape: tuple[int, int, int]) -> tuple[str, ...]:
+        """The candidates, plus a tuned TVM library and a cached torch-aot package for ``shape``."""
+        return (self.candidates + _tuned_tvm(self.model, shape, self.candidates)
+                + _compiled_aot(self.model, shape, self.candidates))
+
     def warmup(self, shape: tuple[int, int, int]) -> None:
         import torch
 
-        self._extra = _tuned_tvm(self.model, tuple(shape), self.candidates)
+        self._extra = self._race_candidates(tuple(shape))[len(self.candidates):]
         key = model_key(self.model, tuple(shape), self.candidates + self._extra, self.threads, torch.__version__)
         path = cache_root() / "auto" / f"{key}.json"
         self._built: dict[str, Any] = {}

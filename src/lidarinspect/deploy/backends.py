@@ -17,7 +17,7 @@ from ..core.errors import MissingTool, ParameterError
 __all__ = ["BACKENDS", "ALIASES", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
-BACKENDS = ("torch", "torch-compile", "onnxruntime", "openvino", "openvino-bf16", "tvm", "auto")
+BACKENDS = ("torch", "torch-compile", "torch-aot", "onnxruntime", "openvino", "openvino-bf16", "tvm", "auto")
 #: other names accepted for a backend
 ALIASES = {"compile": "torch-compile"}
 
@@ -116,6 +116,10 @@ def make_backend(name: str, model: Any, **options: Any) -> Backend:
         return TorchBackend(model, **options)
     if name == "torch-compile":
         return CompiledBackend(model, **options)
+    if name == "torch-aot":
+        from .aot_backend import AotBackend
+
+        return AotBackend(model, **options)
     if name == "onnxruntime":
         from .onnxruntime_backend import OnnxRuntimeBackend
 

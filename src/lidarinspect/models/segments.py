@@ -15,6 +15,7 @@ point; ``weight`` (M,) copies per point.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,8 +42,16 @@ class Segments:
         return cls(seg_t, w, total, int(count))
 
     def mean(self, x: torch.Tensor) -> torch.Tensor:
-        """Per-sample mean over its points, copies counted. Shapes: (1, M, C) → (1, S, C)."""
+        """Per-sample mean over its points, copies counted. Shapes: (1, M, C) → (1, S, C).
+
+        Compiled or exported, the sums are one (S, M) × (M, C) product with the copy counts:
+        a compiled scatter-add adds in whatever order its threads meet the rows, which made the
+        output depend on the calls before it (~1e-6); a product sums in a fixed order."""
         rows = x[0]
+        if torch.compiler.is_compiling() or torch.compiler.is_exporting():
+            samples = torch.arange(self.count, device=rows.device).unsqueeze(1)
+            member = (self.seg.unsqueeze(0) == samples).to(rows.dtype) * self.weight.reshape(1, -1)  # (S, M)
+            return (member @ rows / self.total).unsqueeze(0)
         out = torch.zeros(self.count, rows.shape[1], dtype=rows.dtype, device=rows.device)
         return (out.index_add_(0, self.seg, rows * self.weight) / self.total).unsqueeze(0)
 
@@ -101,7 +110,9 @@ def distinct_neighbours(model: torch.nn.Module, xyz: torch.Tensor, weight: np.nd
     return torch.cat(rows)
 
 
-def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tensor:
+def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
+                     network: Callable[[torch.Tensor, torch.Tensor, Segments], torch.Tensor] | None = None,
+                     ) -> torch.Tensor:
     """``model(points)`` evaluated once per distinct point of each sample.
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
@@ -111,6 +122,8 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tens
     also one without copies (it costs what the padded forward costs there), so a sample's labels
     never depend on the samples it shares a batch with: where points lie at exactly equal
     distances (quantised coordinates), the two searches may order them differently.
+    ``network(points, idx, segments)``: what runs the network on the row (default
+    ``model.forward_with_neighbours``; a compiled form of it, :mod:`lidarinspect.deploy.aot_backend`).
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
     """
@@ -124,5 +137,5 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor) -> torch.Tens
     flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
     row_idx = distinct_neighbours(model, flat[..., :3].contiguous(), weight, np.searchsorted(sample, np.arange(b + 1)))
     segments = Segments.from_arrays(sample, weight, b, device=points.device)
-    out = model.forward_with_neighbours(flat, row_idx.unsqueeze(0), segments)
+    out = (network or model.forward_with_neighbours)(flat, row_idx.unsqueeze(0), segments)
     return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)

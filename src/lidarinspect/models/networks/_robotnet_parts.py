@@ -15,6 +15,10 @@ paper's), and evaluated on channels-last tensors as the equal matrix products (`
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -22,15 +26,29 @@ from torch import nn
 from ..ops import gather
 from ..segments import Segments
 
-__all__ = ["pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
+__all__ = ["rank_loops", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
+
+
+_RANK_LOOPS = ContextVar("rank_loops", default=False)
+
+
+@contextmanager
+def rank_loops() -> Iterator[None]:
+    """Keep the per-rank loops while ``torch.export`` traces (for TorchInductor, which fuses the
+    unrolled chain into one loop nest; see :func:`_graph_export`)."""
+    token = _RANK_LOOPS.set(True)
+    try:
+        yield
+    finally:
+        _RANK_LOOPS.reset(token)
 
 
 def _graph_export() -> bool:
-    """Whether ``torch.export`` is tracing (the TVM backend). The per-rank loops that keep eager
-    PyTorch in cache unroll there into chains of k gathers that TVM fuses into one huge kernel
-    MetaSchedule cannot tune; traced, the ranks are gathered at once and summed (same function,
-    the sum in another order)."""
-    return torch.compiler.is_exporting()
+    """Whether ``torch.export`` is tracing for TVM. The per-rank loops that keep eager PyTorch in
+    cache unroll there into chains of k gathers that TVM fuses into one huge kernel MetaSchedule
+    cannot tune; traced, the ranks are gathered at once and summed (same function, the sum in
+    another order). Inside :func:`rank_loops` (AOTInductor) the loops stay."""
+    return torch.compiler.is_exporting() and not _RANK_LOOPS.get()
 
 
 def _plain_eager() -> bool:

@@ -103,9 +103,9 @@ from ...core.errors import ParameterError
 from ..ops import knn
 from ..registry import register_model
 from ..segments import Segments
-from ._robotnet_parts import Attention, Block, DPModule, pointwise
+from ._robotnet_parts import Attention, Block, DPModule, pointwise, rank_loops
 
-__all__ = ["RobotNet", "robotnet"]
+__all__ = ["RobotNet", "robotnet", "rank_loops"]
 
 _REFERENCE = "Tu et al., Sensors 2022: LiDAR recognition for overhead contact inspection (seed 000 §3.1)"
 
