@@ -98,6 +98,14 @@ def compile_package(model: Any, channels: int, dest: Path) -> None:
                 staged.unlink(missing_ok=True)
 
 
+def _load(path: Path) -> Any:
+    """The package's runner: torch's C++ loader straight away (~5 ms; ``aoti_load_package`` first
+    imports TorchInductor, ~1.3 s, and parses the call spec on every call)."""
+    import torch
+
+    return torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
+
+
 class AotBackend(TorchBackend):
     """RobotNet's network compiled by AOTInductor (see the module docstring); kNN in eager PyTorch."""
 
@@ -124,16 +132,16 @@ class AotBackend(TorchBackend):
             compile_package(self.model, channels, path)
             self.compiled_now = True
         try:
-            self._runner = self._torch._inductor.aoti_load_package(str(path))
+            self._runner = _load(path)
         except (RuntimeError, OSError, ValueError):  # a damaged or foreign package: build it again
             path.unlink(missing_ok=True)
             compile_package(self.model, channels, path)
             self.compiled_now = True
-            self._runner = self._torch._inductor.aoti_load_package(str(path))
+            self._runner = _load(path)
         self.path, self._channels = path, channels
 
     def _network(self, points: Any, idx: Any, segments: Any) -> Any:
-        return self._runner(points, idx, segments.seg, segments.weight, segments.total)
+        return self._runner.boxed_run([points, idx, segments.seg, segments.weight, segments.total])[0]
 
     def __call__(self, batch: np.ndarray) -> np.ndarray:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
