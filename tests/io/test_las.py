@@ -4,6 +4,7 @@ from pathlib import Path
 import laspy
 import numpy as np
 import pytest
+from laspy.vlrs.vlrlist import VLRList
 
 from lidarinspect import io
 from lidarinspect.core import PointCloud, ReadError, WriteError
@@ -135,6 +136,36 @@ def test_corrupt_header_sizes_are_refused_not_walked(tmp_path, cloud):
         io.read(tmp_path / "vlrs.las")
     with pytest.raises(ReadError, match="VLRs"):
         io.read(pyio.BytesIO(bytes(data)))
+
+
+def _las14_with_evlr(path: Path) -> bytearray:
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = np.arange(5.0), np.zeros(5), np.ones(5)
+    las.evlrs = VLRList([laspy.VLR("lidarinspect", 7, "a test EVLR", b"x" * 100)])
+    las.write(path)
+    return bytearray(path.read_bytes())
+
+
+def test_corrupt_extended_vlrs_are_refused_not_walked(tmp_path):
+    """A garbage EVLR count or length made laspy build EVLRs for minutes, past 18 GB (a fuzz case)."""
+    data = _las14_with_evlr(tmp_path / "ok.las")
+    assert data[25] == 4 and int.from_bytes(data[243:247], "little") == 1
+    assert len(io.read(tmp_path / "ok.las")) == 5
+    many = bytearray(data)
+    many[243:247] = (2**31).to_bytes(4, "little")
+    (tmp_path / "many.las").write_bytes(bytes(many))
+    with pytest.raises(ReadError, match="extended VLRs .* cannot fit") as exc:
+        io.read(tmp_path / "many.las")
+    assert "many.las" in str(exc.value)
+    start = int.from_bytes(data[235:243], "little")
+    long = bytearray(data)
+    long[start + 20:start + 28] = (2**40).to_bytes(8, "little")  # its record length: a terabyte
+    (tmp_path / "long.las").write_bytes(bytes(long))
+    with pytest.raises(ReadError, match="extended VLR 1 of 1 ends at byte"):
+        io.read(tmp_path / "long.las")
+    with pytest.raises(ReadError, match="extended VLR 1 of 1"):
+        io.read(pyio.BytesIO(bytes(long)))
 
 
 def test_failed_write_leaves_nothing(tmp_path):

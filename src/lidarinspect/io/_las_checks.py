@@ -29,6 +29,33 @@ def check_layout(block: bytes, fh: Any, name: str) -> None:
     if n_vlrs * 54 > point_offset - header_size:
         raise ReadError(f"bad LAS header: {n_vlrs} VLRs cannot fit in the {point_offset - header_size} bytes "
                         "before the point data; the file is corrupt", name)
+    if block[25] >= 4 and header_size >= 247 and len(block) >= 247 and size is not None:
+        _check_evlrs(block, fh, name, size)
+
+
+def _check_evlrs(block: bytes, fh: Any, name: str, size: int) -> None:
+    """LAS 1.4 extended VLRs: each must lie inside the file (a corrupt count or length made laspy
+    build EVLRs for minutes, past 18 GB of memory)."""
+    start = int.from_bytes(block[235:243], "little")
+    count = int.from_bytes(block[243:247], "little")
+    if count == 0:
+        return
+    if start + count * 60 > size:
+        raise ReadError(f"bad LAS header: {count:,} extended VLRs from byte {start:,} cannot fit in a "
+                        f"{size:,}-byte file; the file is corrupt", name)
+    here = fh.tell()
+    try:
+        pos = start
+        for i in range(count):
+            fh.seek(here + pos)
+            head = fh.read(60)
+            length = int.from_bytes(head[20:28], "little") if len(head) == 60 else size
+            pos += 60 + length
+            if pos > size:
+                raise ReadError(f"bad LAS file: extended VLR {i + 1} of {count} ends at byte {pos:,}, past the "
+                                f"end of the {size:,}-byte file; the file is corrupt", name)
+    finally:
+        fh.seek(here)
 
 
 def check_header(header: Any, name: str, size: int | None) -> None:
