@@ -32,6 +32,7 @@ from ..core._atomic import atomic_path
 from ..core.errors import MissingTool, ParameterError
 from ._cache import cache_root, model_key
 from .backends import TorchBackend, _cxx_compiler
+from .onnxruntime_backend import GraphBackend
 
 __all__ = ["AotBackend", "aot_package_path"]
 
@@ -106,8 +107,9 @@ def _load(path: Path) -> Any:
     return torch._C._aoti.AOTIModelPackageLoader(str(path), "model", False, 1, -1)
 
 
-class AotBackend(TorchBackend):
-    """RobotNet's network compiled by AOTInductor (see the module docstring); kNN in eager PyTorch."""
+class AotBackend(GraphBackend, TorchBackend):
+    """RobotNet's network compiled by AOTInductor (see the module docstring); kNN in eager PyTorch.
+    The batch checks and the package opened on the first batch are :class:`GraphBackend`'s."""
 
     name = "torch-aot"
 
@@ -122,7 +124,6 @@ class AotBackend(TorchBackend):
                               "install one (apt install g++) or use --backend torch")
         super().__init__(model, device=device, threads=threads, distinct=True)
         self._runner: Any = None
-        self._channels: int | None = None
         self.path: Path | None = None
         self.compiled_now = False
 
@@ -138,19 +139,12 @@ class AotBackend(TorchBackend):
             compile_package(self.model, channels, path)
             self.compiled_now = True
             self._runner = _load(path)
-        self.path, self._channels = path, channels
+        self.path = path
 
     def _network(self, points: Any, idx: Any, segments: Any) -> Any:
         return self._runner.boxed_run([points, idx, segments.seg, segments.weight, segments.total])[0]
 
-    def __call__(self, batch: np.ndarray) -> np.ndarray:
-        batch = np.ascontiguousarray(batch, dtype=np.float32)
-        if batch.ndim != 3:
-            raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
-        if self._channels is None:
-            self._open(batch.shape[2])
-        elif batch.shape[2] != self._channels:
-            raise ParameterError(f"this backend was built for {self._channels} input channels, got {batch.shape[2]}")
+    def _run(self, batch: np.ndarray) -> np.ndarray:
         with self._torch.inference_mode():
             out = self._forward_distinct(self.model, self._torch.from_numpy(batch), network=self._network)
         return out.float().numpy()
