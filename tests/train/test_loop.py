@@ -125,6 +125,50 @@ def test_resume_refuses_another_model(sim_dir, tmp_path):
         fit(_cfg(sim_dir, tmp_path, model_kwargs={"k": 10}), resume=res.last)
 
 
+def test_init_starts_from_the_given_weights_and_records_them(sim_dir, tmp_path):
+    first = fit(_cfg(sim_dir, tmp_path / "a", epochs=1))
+    start = load_checkpoint(first.last).state_dict
+    seen = {}
+
+    def grab(epoch, row):  # the weights at the end of epoch 1 of the fine-tuning run
+        seen.update(load_checkpoint(tmp_path / "b" / "last.safetensors").state_dict)
+
+    tuned = fit(_cfg(sim_dir, tmp_path / "b", epochs=1, lr=1e-12, init=str(first.last)), on_epoch_end=grab)
+    fresh = fit(_cfg(sim_dir, tmp_path / "c", epochs=1, lr=1e-12))
+    other = load_checkpoint(fresh.last).state_dict
+    # a vanishing learning rate: the fine-tuned weights are the init's, a fresh run's are not
+    assert all(torch.allclose(seen[k], start[k], atol=1e-6) for k in start)
+    assert not all(torch.allclose(other[k], start[k], atol=1e-3) for k in start)
+    contract = load_checkpoint(tuned.last).contract
+    assert contract["init"]["from"] == str(first.last) and contract["init"]["epoch"] == 1
+    assert contract["config"]["init"] == str(first.last)
+    resumed = fit(_cfg(sim_dir, tmp_path / "b", epochs=2, lr=1e-12, init=str(first.last)), resume=tuned.last)
+    assert load_checkpoint(resumed.last).contract["init"]["from"] == str(first.last)
+
+
+def test_init_refuses_a_checkpoint_that_does_not_fit_the_run(sim_dir, tmp_path):
+    first = fit(_cfg(sim_dir, tmp_path / "a", epochs=1))
+    with pytest.raises(ParameterError, match="holds model 'robotnet' but this run trains 'pointnet'"):
+        fit(_cfg(sim_dir, tmp_path / "b", model="pointnet", model_kwargs={}, init=str(first.last)))
+    with pytest.raises(ParameterError, match="model options"):
+        fit(_cfg(sim_dir, tmp_path / "b", model_kwargs={"k": 10}, init=str(first.last)))
+    with pytest.raises(ParameterError, match="recenter = 'travel' but this run's data gives 'centroid'"):
+        fit(_cfg(sim_dir, tmp_path / "b", recenter="centroid", init=str(first.last)))
+    with pytest.raises(SchemaMismatch, match="input features"):
+        fit(_cfg(sim_dir, tmp_path / "b", features=["xyz", "intensity"], init=str(first.last)))
+    assert not (tmp_path / "b" / "last.safetensors").exists()
+
+
+def test_init_takes_a_shipped_model_by_name(sim_dir, tmp_path):
+    from lidarinspect.models.pretrained import load_pretrained
+
+    shipped = load_pretrained("robotnet-catenary").state_dict
+    seen = {}
+    fit(_cfg(sim_dir, tmp_path, model_kwargs={}, epochs=1, lr=1e-12, init="robotnet-catenary"),
+        on_epoch_end=lambda e, r: seen.update(load_checkpoint(tmp_path / "last.safetensors").state_dict))
+    assert all(torch.allclose(seen[k], shipped[k], atol=1e-6) for k in shipped)
+
+
 def test_early_stopping_on_validation_miou(sim_dir, tmp_path, monkeypatch):
     cm = ConfusionMatrix(8)
     cm.update(np.array([0, 1, 1]), np.array([0, 1, 2]))

@@ -7,6 +7,7 @@ the config stored in a ``--resume`` checkpoint. torch is imported only when the 
     lidarinspect train --data sim_out/ --model robotnet --epochs 30 --out runs/rn
     lidarinspect train --config train.toml --augment rotate --augment "jitter:sigma=0.01,clip=0.05"
     lidarinspect train --resume runs/rn/last.safetensors
+    lidarinspect train --data my_labelled_las/ --schema catenary --init robotnet-catenary --epochs 10 --lr 3e-4
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ def train(
     data: Annotated[_S, _opt("Dataset folder (manifest.json), S3DIS root, or folder of labelled clouds.")] = None,
     model: Annotated[_S, _opt("Registered model name (see `lidarinspect models`).")] = None,
     model_kwargs: Annotated[_S, _opt("Model options as JSON, e.g. '{\"k\": 16}'.")] = None,
+    init: Annotated[_S, _opt("Fine-tune: start from the weights of this checkpoint or shipped model (e.g. "
+                             "robotnet-catenary); its model, classes, features and normalisation must match the run's.")] = None,
     data_kind: Annotated[_S, _opt("auto | manifest | s3dis | folder.")] = None,
     schema: Annotated[_S, _opt("Class schema of a plain folder of clouds (catenary, s3dis).")] = None,
     split_ratios: Annotated[_S, _opt("train,val,test shares for a plain folder (default 0.7,0.15,0.15).")] = None,

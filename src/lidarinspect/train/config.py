@@ -15,6 +15,7 @@ the field. The CLI flags of ``lidarinspect train`` have the same names (``batch_
     class_weights = "inverse-frequency"
     augment = ["rotate", "jitter:sigma=0.01,clip=0.05"]
     patience = 5
+    init = "robotnet-catenary"  # optional: fine-tune from a checkpoint or a shipped model's weights
     [model_kwargs]
     k = 16
 """
@@ -68,6 +69,7 @@ class TrainConfig:
     data: str = ""
     model: str = "robotnet"
     model_kwargs: dict = field(default_factory=dict)
+    init: str | None = None
     data_kind: str = "auto"
     schema: str | None = None
     split_ratios: list[float] = field(default_factory=lambda: [0.7, 0.15, 0.15])

@@ -183,10 +183,41 @@ def _raw_file(path: str | Path) -> dict[str, Any]:
     return {k: getattr(cfg, k) for k in keys}
 
 
-def _contract(cfg: TrainConfig, data: DataBundle, model: nn.Module, epoch: int, metrics: dict) -> dict[str, Any]:
-    return {"model": {"name": cfg.model, "kwargs": model.model_kwargs}, "schema": data.schema.to_dict(),
-            "features": list(data.features), "normalization": data.normalization, "points_per_sample": cfg.points,
-            "data": data.description, "metrics": metrics, "epoch": epoch, "config": cfg.to_dict()}
+#: normalisation entries that change what the weights see (the others are sampling choices a
+#: fine-tuning run may change: window width, stride, frame spacing, rotation axis)
+_INIT_MUST_MATCH = ("dataset", "recenter", "rgb", "room_xyz", "intensity_scale")
+
+
+def _load_init(cfg: TrainConfig, data: DataBundle, model: nn.Module) -> dict[str, Any]:
+    """Load the weights of ``cfg.init`` (a checkpoint or pretrained name) into ``model`` after
+    checking its contract against the run; returns what the new contract records about it."""
+    from ..models.pretrained import resolve_checkpoint
+
+    ckpt = resolve_checkpoint(cfg.init, expect_schema=data.schema, expect_features=data.features)
+    where = ckpt.path
+    if ckpt.model_name != cfg.model:
+        raise ParameterError(f"config field 'init': the checkpoint holds model '{ckpt.model_name}' but this run "
+                             f"trains '{cfg.model}'; pass --model {ckpt.model_name}", where)
+    if ckpt.model_kwargs != model.model_kwargs:
+        raise ParameterError(f"config field 'init': the checkpoint's model options {ckpt.model_kwargs} differ from "
+                             f"this run's {model.model_kwargs}", where)
+    theirs = ckpt.contract.get("normalization") or {}
+    for key in _INIT_MUST_MATCH:
+        if key in theirs and key in data.normalization and theirs[key] != data.normalization[key]:
+            raise ParameterError(f"config field 'init': the checkpoint was trained with {key} = {theirs[key]!r} but "
+                                 f"this run's data gives {data.normalization[key]!r}", where)
+    model.load_state_dict(ckpt.state_dict)
+    return {"from": str(cfg.init), "epoch": ckpt.contract.get("epoch"), "data": ckpt.contract.get("data")}
+
+
+def _contract(cfg: TrainConfig, data: DataBundle, model: nn.Module, epoch: int, metrics: dict,
+              init: dict[str, Any] | None = None) -> dict[str, Any]:
+    contract = {"model": {"name": cfg.model, "kwargs": model.model_kwargs}, "schema": data.schema.to_dict(),
+                "features": list(data.features), "normalization": data.normalization, "points_per_sample": cfg.points,
+                "data": data.description, "metrics": metrics, "epoch": epoch, "config": cfg.to_dict()}
+    if init is not None:
+        contract["init"] = init
+    return contract
 
 
 def _stretch_cosine(scheduler: Any, epochs: int) -> None:
@@ -222,6 +253,10 @@ def fit(config: TrainConfig | dict, resume: str | Path | None = None, on_epoch_e
     data = build_data(cfg)
     in_channels = int(data.train[0]["points"].shape[1])
     model = create_model(cfg.model, num_classes=len(data.schema), in_channels=in_channels, **cfg.model_kwargs)
+    if resume is not None:  # the resumed weights win; the contract keeps what they started from
+        init = read_contract(resume).get("init")
+    else:
+        init = _load_init(cfg, data, model) if cfg.init is not None else None
     model.to(device)
     optimizer = make_optimizer(model, cfg)
     scheduler = make_scheduler(optimizer, cfg)
@@ -280,7 +315,7 @@ def fit(config: TrainConfig | dict, resume: str | Path | None = None, on_epoch_e
             per_class = dict(zip(names, cm.per_class_iou().tolist(), strict=True)) if cm is not None else {}
             metrics = {**{k: v for k, v in row.items() if k != "epoch"}, "epoch": epoch, "per_class_iou": per_class,
                        "best_epoch": best_epoch, "best_val_miou": best}
-            contract = _contract(cfg, data, model, epoch, metrics)
+            contract = _contract(cfg, data, model, epoch, metrics, init)
             state = {"epoch": epoch, "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
                      "rng": rng_state(), "best_miou": best, "best_epoch": best_epoch, "bad_epochs": bad}
             for path, write in ((result.last, True), (result.best, improved)):

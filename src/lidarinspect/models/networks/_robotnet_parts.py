@@ -25,6 +25,7 @@ from torch import nn
 
 from ..ops import gather
 from ..segments import Segments
+from ._rank_grad import dense_window, depthwise_window, rank_aggregate
 
 __all__ = ["rank_loops", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
@@ -57,6 +58,12 @@ def _plain_eager() -> bool:
     return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
 
 
+def _recording(*tensors: torch.Tensor) -> bool:
+    """Plain eager with autograd recording for one of ``tensors`` (training): the per-rank loops
+    then run as :mod:`._rank_grad`'s functions, whose backward is written out (same forward)."""
+    return torch.is_grad_enabled() and _plain_eager() and any(t.requires_grad for t in tensors)
+
+
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
     """A kernel-1 convolution applied to channels-last ``x``: (..., C_in) → (..., C_out)."""
     return F.linear(x, conv.weight.reshape(conv.out_channels, -1), conv.bias)
@@ -87,6 +94,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         if _graph_export():  # one gather and one sum: a compact reduction for graph compilers
             out = rows.index_select(0, pick.reshape(-1)).reshape(b, n, kk, c_out).sum(2)
             return out + conv.bias if conv.bias is not None else out
+        if _recording(taps):  # training: the same sum, its backward written out (no index sort)
+            out = dense_window(taps, idx, kk)
+            return out + conv.bias if conv.bias is not None else out
         if _plain_eager():  # the gather-and-sum in one kernel, no (B·N, C_out) temporary per tap
             out = F.embedding_bag(pick.reshape(b * n, kk), rows, mode="sum").reshape(b, n, c_out)
             return out + conv.bias if conv.bias is not None else out
@@ -106,6 +116,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         x = x.unsqueeze(-1).expand(b, n, c, m).reshape(b, n, c * m)  # repeat_interleave
     if _graph_export():
         out = (gather(x, idx[..., :kk]) * conv.weight[:, 0, :].t()).sum(2)
+        return out + conv.bias if conv.bias is not None else out
+    if _recording(x, conv.weight):
+        out = depthwise_window(x, conv.weight[:, 0, :], idx)
         return out + conv.bias if conv.bias is not None else out
     out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
     for j in range(1, kk):
@@ -286,6 +299,8 @@ class Block(nn.Module):
         if _graph_export():  # all ranks at once: one fused reduction in TVM (see _graph_export)
             pair = (gather(neighbour, idx) - centre.unsqueeze(2)).relu()  # (B, N, k, 2·width)
             return torch.cat([(pair[..., :width] * pair[..., width:]).sum(2), feats], -1)
+        if _recording(neighbour, centre):  # training: the same loop, its backward written out
+            return torch.cat([rank_aggregate(neighbour, centre, idx), feats], -1)
         total = torch.zeros_like(moved[..., :width])
         for j in range(idx.shape[-1]):
             pair = gather(neighbour, idx[..., j]).sub_(centre).relu_()  # (B, N, 2·width)

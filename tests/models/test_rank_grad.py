@@ -1,0 +1,82 @@
+"""The hand-written backward passes of RobotNet's per-rank loops (models.networks._rank_grad):
+exact gradients (double-precision gradcheck), and the training forward equal to the plain loops."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lidarinspect.models import create_model
+from lidarinspect.models.networks import _rank_grad, _robotnet_parts
+from lidarinspect.models.segments import forward_distinct
+
+
+def _index(k: int, rows: int, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    idx = torch.randint(0, rows, (k, rows), generator=g)
+    idx[0] = torch.arange(rows)  # rank 0 is the point itself, as the kNN gives it
+    return idx
+
+
+def _double(*shape: int, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(*shape, generator=g, dtype=torch.float64).requires_grad_()
+
+
+def test_rank_aggregate_gradient_is_exact():
+    # values on both sides of 0, so the ReLU masks of both halves are exercised
+    neighbour, centre = _double(40, 10, seed=1), _double(40, 10, seed=2)
+    assert torch.autograd.gradcheck(_rank_grad._RankAggregate.apply, (neighbour, centre, _index(6, 40)))
+
+
+def test_depthwise_window_gradient_is_exact():
+    x, w = _double(40, 6, seed=3), _double(6, 3, seed=4)
+    assert torch.autograd.gradcheck(_rank_grad._DepthwiseWindow.apply, (x, w, _index(3, 40)))
+
+
+def test_dense_window_gradient_is_exact():
+    taps = _double(40, 5, 4, seed=5)
+    assert torch.autograd.gradcheck(_rank_grad._DenseWindow.apply, (taps, _index(5, 40)))
+
+
+def test_flat_index_offsets_each_sample_and_is_rank_major():
+    idx = torch.tensor([[[0, 1], [1, 0]], [[1, 1], [0, 1]]])  # (B=2, N=2, k=2)
+    assert _rank_grad.flat_index(idx, 2).tolist() == [[0, 1, 3, 2], [1, 0, 3, 3]]
+
+
+def _loss_and_grads(model, points, recording: bool, monkeypatch, distinct: bool):
+    if not recording:
+        monkeypatch.setattr(_robotnet_parts, "_recording", lambda *t: False)
+    model.zero_grad(set_to_none=True)
+    out = forward_distinct(model, points) if distinct else model(points)
+    (out * torch.linspace(-1.0, 1.0, out.shape[-1])).sum().backward()
+    monkeypatch.undo()
+    return out.detach(), {n: p.grad.clone() for n, p in model.named_parameters()}
+
+
+@pytest.mark.parametrize("distinct", [False, True], ids=["batched", "distinct-row"])
+def test_training_forward_and_gradients_match_the_plain_loops(monkeypatch, distinct):
+    torch.manual_seed(0)
+    model = create_model("robotnet", num_classes=8, in_channels=3).train()
+    points = torch.rand(3, 150, 3, generator=torch.Generator().manual_seed(7)) * 2
+    points[1, 100:] = points[1, :50]  # copies, as a padded window has (the distinct row dedupes them)
+    out_new, grads_new = _loss_and_grads(model, points, True, monkeypatch, distinct)
+    out_old, grads_old = _loss_and_grads(model, points, False, monkeypatch, distinct)
+    assert torch.equal(out_new, out_old)  # the same loops, the same float operations
+    assert grads_new.keys() == grads_old.keys()
+    for name, g in grads_old.items():
+        scale = float(g.abs().max()) or 1.0
+        assert float((grads_new[name] - g).abs().max()) <= 1e-5 * scale, name
+
+
+def test_inference_keeps_the_plain_loops(monkeypatch):
+    calls = []
+    real = _rank_grad._RankAggregate.apply
+    monkeypatch.setattr(_rank_grad._RankAggregate, "apply", lambda *a: calls.append(1) or real(*a))
+    model = create_model("robotnet", num_classes=8, in_channels=3)
+    points = torch.rand(1, 64, 3)
+    with torch.no_grad():
+        model(points)
+    assert not calls
+    model(points).sum().backward()
+    assert len(calls) == 3  # one per block while autograd records
