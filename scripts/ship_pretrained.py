@@ -57,6 +57,7 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         f"augmentation {cfg.get('augment') or 'none'}, seed {cfg.get('seed')}.",
         f"- Wall time: {seconds / 60:.1f} min of training on a 2-core CPU (torch {torch.__version__}, "
         f"{threads} threads); held-out evaluation {eval_seconds:.0f} s.",
+        *_init_lines(contract),
         f"- Reproduce: `{command}`.",
         "", "## Held-out test metrics (every point of every test scene scored)", "",
         report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
@@ -74,6 +75,18 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         "(`lidarinspect train --model ... --data YOUR_LABELLED_LAS/`).",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _init_lines(contract: dict[str, Any]) -> list[str]:
+    """The card's account of a fine-tuned model: the weights it started from (``train --init``)."""
+    init = contract.get("init")
+    if not init:
+        return []
+    before = init.get("pretrained") or {}
+    spent = f", whose training took {before['train_seconds'] / 60:.1f} min" if before.get("train_seconds") else ""
+    return [f"- Fine-tuned: this run started from the weights of `{init['from']}` (its epoch {init.get('epoch')}, "
+            f"trained on {', '.join((init.get('data') or {}).get('scenes', {}).get('train') or []) or 'unrecorded scenes'}"
+            f"{spent}); the epochs and wall time above are this run's only."]
 
 
 def main() -> None:

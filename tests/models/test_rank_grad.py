@@ -3,6 +3,8 @@ exact gradients (double-precision gradcheck), and the training forward equal to 
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 import torch
 
@@ -44,29 +46,33 @@ def test_flat_index_offsets_each_sample_and_is_rank_major():
     assert _rank_grad.flat_index(idx, 2).tolist() == [[0, 1, 3, 2], [1, 0, 3, 3]]
 
 
-def _loss_and_grads(model, points, recording: bool, monkeypatch, distinct: bool):
-    if not recording:
-        monkeypatch.setattr(_robotnet_parts, "_recording", lambda *t: False)
-    model.zero_grad(set_to_none=True)
-    out = forward_distinct(model, points) if distinct else model(points)
-    (out * torch.linspace(-1.0, 1.0, out.shape[-1])).sum().backward()
-    monkeypatch.undo()
+def _loss_and_grads(model, points, written_out: bool, distinct: bool):
+    with contextlib.nullcontext() if written_out else _robotnet_parts.autograd_loops():
+        model.zero_grad(set_to_none=True)
+        out = forward_distinct(model, points) if distinct else model(points)
+        (out * torch.linspace(-1.0, 1.0, out.shape[-1])).sum().backward()
     return out.detach(), {n: p.grad.clone() for n, p in model.named_parameters()}
 
 
 @pytest.mark.parametrize("distinct", [False, True], ids=["batched", "distinct-row"])
-def test_training_forward_and_gradients_match_the_plain_loops(monkeypatch, distinct):
+def test_training_forward_and_gradients_match_the_plain_loops(distinct):
     torch.manual_seed(0)
     model = create_model("robotnet", num_classes=8, in_channels=3).train()
+    with torch.no_grad():  # biases as a trained model has them, not a fresh model's zeros
+        for name, p in model.named_parameters():
+            if name.endswith("bias"):
+                p.uniform_(-0.1, 0.1)
     points = torch.rand(3, 150, 3, generator=torch.Generator().manual_seed(7)) * 2
     points[1, 100:] = points[1, :50]  # copies, as a padded window has (the distinct row dedupes them)
-    out_new, grads_new = _loss_and_grads(model, points, True, monkeypatch, distinct)
-    out_old, grads_old = _loss_and_grads(model, points, False, monkeypatch, distinct)
+    out_new, grads_new = _loss_and_grads(model, points, True, distinct)
+    out_old, grads_old = _loss_and_grads(model, points, False, distinct)
     assert torch.equal(out_new, out_old)  # the same loops, the same float operations
     assert grads_new.keys() == grads_old.keys()
     for name, g in grads_old.items():
         scale = float(g.abs().max()) or 1.0
-        assert float((grads_new[name] - g).abs().max()) <= 1e-5 * scale, name
+        # float32 sums in another order (the index adds, the loss over 450 points): ~1e-5 of the
+        # largest entry; a wrong ReLU mask or a lost rank is off by a sizeable fraction of it
+        assert float((grads_new[name] - g).abs().max()) <= 2e-4 * scale, name
 
 
 def test_inference_keeps_the_plain_loops(monkeypatch):
@@ -80,3 +86,6 @@ def test_inference_keeps_the_plain_loops(monkeypatch):
     assert not calls
     model(points).sum().backward()
     assert len(calls) == 3  # one per block while autograd records
+    with _robotnet_parts.autograd_loops():
+        model(points).sum().backward()
+    assert len(calls) == 3

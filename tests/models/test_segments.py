@@ -108,3 +108,17 @@ def test_distinct_neighbours_are_the_padded_rows(net, sizes, points):
     got = distinct_neighbours(net, flat, np.bincount(inverse), bounds)
     assert got.shape == (len(first), net.k)
     assert torch.equal(got, expected)
+
+
+def test_max_gradient_goes_to_the_tied_points_only():
+    """All-zero rows (ReLU outputs) tie at the maximum: the gradient is shared among them and
+    nothing else (it once leaked into scatter_reduce's uninitialised start values, which made
+    training gradients change from run to run)."""
+    seg = Segments.from_arrays(np.array([0, 0, 0, 1, 1]), np.ones(5), 2)
+    for _ in range(20):
+        torch.empty(2, 3).fill_(0.0)  # recycled memory full of zeros, as a training step leaves it
+        x = torch.zeros(1, 5, 3, requires_grad=True)
+        seg.max(x).sum().backward()
+        assert float(x.grad.sum()) == pytest.approx(2 * 3)  # each sample's max passes its whole gradient
+        assert torch.allclose(x.grad[0, :3], torch.full((3, 3), 1 / 3))
+        assert torch.allclose(x.grad[0, 3:], torch.full((2, 3), 1 / 2))

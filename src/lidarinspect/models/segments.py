@@ -58,7 +58,11 @@ class Segments:
     def max(self, x: torch.Tensor) -> torch.Tensor:
         """Per-sample maximum over its points. Shapes: (1, M, C) → (1, S, C)."""
         rows = x[0]
-        out = torch.empty(self.count, rows.shape[1], dtype=rows.dtype, device=rows.device)
+        # -inf, not torch.empty: scatter_reduce's backward splits the gradient among the elements
+        # equal to the maximum, and with include_self=False it still compares ``out``'s initial
+        # values, so uninitialised memory that happened to equal the maximum (often 0.0, a ReLU
+        # output) took a share: training gradients changed from run to run
+        out = torch.full((self.count, rows.shape[1]), float("-inf"), dtype=rows.dtype, device=rows.device)
         index = self.seg.unsqueeze(1).expand_as(rows)
         return out.scatter_reduce_(0, index, rows, "amax", include_self=False).unsqueeze(0)
 

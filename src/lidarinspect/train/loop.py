@@ -207,7 +207,8 @@ def _load_init(cfg: TrainConfig, data: DataBundle, model: nn.Module) -> dict[str
             raise ParameterError(f"config field 'init': the checkpoint was trained with {key} = {theirs[key]!r} but "
                                  f"this run's data gives {data.normalization[key]!r}", where)
     model.load_state_dict(ckpt.state_dict)
-    return {"from": str(cfg.init), "epoch": ckpt.contract.get("epoch"), "data": ckpt.contract.get("data")}
+    return {"from": str(cfg.init), "epoch": ckpt.contract.get("epoch"), "data": ckpt.contract.get("data"),
+            "pretrained": ckpt.contract.get("pretrained")}
 
 
 def _contract(cfg: TrainConfig, data: DataBundle, model: nn.Module, epoch: int, metrics: dict,

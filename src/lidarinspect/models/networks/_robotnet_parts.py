@@ -27,7 +27,7 @@ from ..ops import gather
 from ..segments import Segments
 from ._rank_grad import dense_window, depthwise_window, rank_aggregate
 
-__all__ = ["rank_loops", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
+__all__ = ["rank_loops", "autograd_loops", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
 
 _RANK_LOOPS = ContextVar("rank_loops", default=False)
@@ -58,10 +58,25 @@ def _plain_eager() -> bool:
     return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
 
 
+_AUTOGRAD_LOOPS = ContextVar("autograd_loops", default=False)
+
+
+@contextmanager
+def autograd_loops() -> Iterator[None]:
+    """Let autograd record the per-rank loops step by step, as before the written-out backward
+    passes of :mod:`._rank_grad` (for comparisons: ``benchmarks/train_step_bench.py``, tests)."""
+    token = _AUTOGRAD_LOOPS.set(True)
+    try:
+        yield
+    finally:
+        _AUTOGRAD_LOOPS.reset(token)
+
+
 def _recording(*tensors: torch.Tensor) -> bool:
     """Plain eager with autograd recording for one of ``tensors`` (training): the per-rank loops
     then run as :mod:`._rank_grad`'s functions, whose backward is written out (same forward)."""
-    return torch.is_grad_enabled() and _plain_eager() and any(t.requires_grad for t in tensors)
+    return (torch.is_grad_enabled() and _plain_eager() and not _AUTOGRAD_LOOPS.get()
+            and any(t.requires_grad for t in tensors))
 
 
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
