@@ -1,4 +1,5 @@
-"""Training and inference step time: every slot of a padded sample vs each distinct point once.
+"""Training and inference step time: every slot of a padded sample vs each distinct point once,
+and the written-out backward of RobotNet's per-rank loops vs autograd recording them.
 
     python benchmarks/train_step_bench.py [--km 0.5] [--batches 12] [--repeats 3] [--threads 2]
         [--work runs/train_step_bench]
@@ -8,9 +9,11 @@ Catenary windows are drawn exactly as ``scripts/train_default_models.sh`` trains
 fewer than 512 points is topped up with copies of its own points. The same batches go through
 one optimisation step (forward, NLL loss, backward, Adam) and one inference forward, once with
 ``model(points)`` (every slot) and once with ``models.segments.forward_distinct`` (each distinct
-point once), the two taking turns batch by batch in this one process; every figure is the median
-over --repeats passes of the summed time for --batches batches. Also printed: the share of slots
-that are copies, and the largest loss / gradient difference between the two forms.
+point once), and, for the training step, once more with each distinct point once but autograd
+recording the per-rank loops step by step (``_robotnet_parts.autograd_loops()``, the training of
+before stop 24); the forms take turns batch by batch in this one process; every figure is the
+median over --repeats passes of the summed time for --batches batches. Also printed: the share of
+slots that are copies, and the largest loss / gradient difference between the forms.
 """
 
 from __future__ import annotations
@@ -56,12 +59,24 @@ def main() -> None:
     torch.manual_seed(0)
     model = create_model("robotnet", num_classes=8, in_channels=3)
     opt = torch.optim.Adam(model.parameters(), lr=1e-6)
+    from lidarinspect.models.networks._robotnet_parts import autograd_loops
+
+    def distinct_autograd(x):
+        with autograd_loops():
+            return forward_distinct(model, x)
+
     forms = {"every slot": model, "distinct points": lambda x: forward_distinct(model, x)}
+    train_forms = {**forms, "distinct, autograd loops": distinct_autograd}
 
     def step(fwd, x, y) -> float:
         opt.zero_grad(set_to_none=True)
-        loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
-        loss.backward()
+        if fwd is distinct_autograd:
+            with autograd_loops():  # the backward runs outside the forward's call
+                loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
+                loss.backward()
+        else:
+            loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
+            loss.backward()
         opt.step()
         return float(loss.detach())
 
@@ -96,23 +111,23 @@ def main() -> None:
           f"({100 * (1 - distinct / slots):.1f} % of slots are copies); {args.threads} threads, torch {torch.__version__}")
     for line in agreement:
         print(line)
-    for what, fn in (("train step", step), ("inference", infer)):
-        totals: dict[str, list[float]] = {k: [] for k in forms}
-        for fwd in forms.values():
+    for what, fn, these in (("train step", step, train_forms), ("inference", infer, forms)):
+        totals: dict[str, list[float]] = {k: [] for k in these}
+        for fwd in these.values():
             fn(fwd, *batches[0])  # warm-up
         for _ in range(args.repeats):
-            acc = dict.fromkeys(forms, 0.0)
+            acc = dict.fromkeys(these, 0.0)
             for x, y in batches:
-                for name, fwd in forms.items():
+                for name, fwd in these.items():
                     t0 = time.perf_counter()
                     fn(fwd, x, y)
                     acc[name] += time.perf_counter() - t0
-            for name in forms:
+            for name in these:
                 totals[name].append(acc[name])
         med = {k: statistics.median(v) for k, v in totals.items()}
         base = med["every slot"]
         for name, sec in med.items():
-            print(f"{what:10s} [{name:15s}] {1000 * sec / len(batches):8.1f} ms per batch   x {base / sec:.2f}")
+            print(f"{what:10s} [{name:24s}] {1000 * sec / len(batches):8.1f} ms per batch   x {base / sec:.2f}")
 
 
 if __name__ == "__main__":

@@ -152,7 +152,7 @@ def test_init_refuses_a_checkpoint_that_does_not_fit_the_run(sim_dir, tmp_path):
         fit(_cfg(sim_dir, tmp_path / "b", model="pointnet", model_kwargs={}, init=str(first.last)))
     with pytest.raises(ParameterError, match="model options"):
         fit(_cfg(sim_dir, tmp_path / "b", model_kwargs={"k": 10}, init=str(first.last)))
-    with pytest.raises(ParameterError, match="recenter = 'travel' but this run's data gives 'centroid'"):
+    with pytest.raises(ParameterError, match="recenter = 'travel' but this run's data gives 'centroid'; pass --recenter travel"):
         fit(_cfg(sim_dir, tmp_path / "b", recenter="centroid", init=str(first.last)))
     with pytest.raises(SchemaMismatch, match="input features"):
         fit(_cfg(sim_dir, tmp_path / "b", features=["xyz", "intensity"], init=str(first.last)))

@@ -186,6 +186,7 @@ def _raw_file(path: str | Path) -> dict[str, Any]:
 #: normalisation entries that change what the weights see (the others are sampling choices a
 #: fine-tuning run may change: window width, stride, frame spacing, rotation axis)
 _INIT_MUST_MATCH = ("dataset", "recenter", "rgb", "room_xyz", "intensity_scale")
+_INIT_FLAGS = ("recenter", "intensity_scale")  # the ones a config field sets
 
 
 def _load_init(cfg: TrainConfig, data: DataBundle, model: nn.Module) -> dict[str, Any]:
@@ -204,8 +205,9 @@ def _load_init(cfg: TrainConfig, data: DataBundle, model: nn.Module) -> dict[str
     theirs = ckpt.contract.get("normalization") or {}
     for key in _INIT_MUST_MATCH:
         if key in theirs and key in data.normalization and theirs[key] != data.normalization[key]:
+            hint = f"; pass --{key.replace('_', '-')} {theirs[key]}" if key in _INIT_FLAGS else ""
             raise ParameterError(f"config field 'init': the checkpoint was trained with {key} = {theirs[key]!r} but "
-                                 f"this run's data gives {data.normalization[key]!r}", where)
+                                 f"this run's data gives {data.normalization[key]!r}{hint}", where)
     model.load_state_dict(ckpt.state_dict)
     return {"from": str(cfg.init), "epoch": ckpt.contract.get("epoch"), "data": ckpt.contract.get("data"),
             "pretrained": ckpt.contract.get("pretrained")}
