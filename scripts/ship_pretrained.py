@@ -19,6 +19,7 @@ from typing import Any
 import torch
 
 from lidarinspect.cli.evaluate_cmd import dataset_from_contract
+from lidarinspect.core.errors import ParameterError, ReadError
 from lidarinspect.core.schema import ClassSchema
 from lidarinspect.models import load_checkpoint, save_checkpoint
 from lidarinspect.models.complexity import count_parameters
@@ -57,7 +58,7 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         f"augmentation {cfg.get('augment') or 'none'}, seed {cfg.get('seed')}.",
         f"- Wall time: {seconds / 60:.1f} min of training on a 2-core CPU (torch {torch.__version__}, "
         f"{threads} threads); held-out evaluation {eval_seconds:.0f} s.",
-        *_init_lines(contract),
+        *_stage_lines(contract.get("stages") or []),
         f"- Reproduce: `{command}`.",
         "", "## Held-out test metrics (every point of every test scene scored)", "",
         report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
@@ -72,21 +73,56 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
     lines += [
         "## Limits",
         "- Trained on simulated scenes only; real scans differ (materials, noise, clutter) and may need fine-tuning "
-        "(`lidarinspect train --model ... --data YOUR_LABELLED_LAS/`).",
+        "(`lidarinspect train --init NAME --data YOUR_LABELLED_LAS/ ...`).",
     ]
     return "\n".join(lines) + "\n"
 
 
-def _init_lines(contract: dict[str, Any]) -> list[str]:
-    """The card's account of a fine-tuned model: the weights it started from (``train --init``)."""
-    init = contract.get("init")
-    if not init:
+def training_stages(contract: dict[str, Any], path: Path | None) -> list[dict[str, Any]]:
+    """The runs that made a checkpoint, oldest first: each fine-tuning run (``train --init``) and
+    the runs its weights came from, followed through the ``init`` records while the checkpoints
+    (or the shipped model a chain starts from) can still be read."""
+    from lidarinspect.models.checkpoint import read_contract
+    from lidarinspect.models.pretrained import resolve_checkpoint
+    from lidarinspect.train import read_log
+
+    stages = []
+    while contract is not None:
+        cfg = contract.get("config") or {}
+        log = path.parent / "log.csv" if path is not None else None
+        seconds = (contract.get("pretrained") or {}).get("train_seconds")
+        if log is not None and log.is_file() and seconds is None:
+            seconds = sum(r["seconds"] for r in read_log(log))
+        stages.append({"checkpoint": str(path) if path is not None else None, "epoch": contract.get("epoch"),
+                       "epochs": cfg.get("epochs"), "lr": cfg.get("lr"), "class_weights": cfg.get("class_weights"),
+                       "train_scenes": len(((contract.get("data") or {}).get("scenes") or {}).get("train") or []),
+                       "seconds": seconds})
+        init = contract.get("init")
+        if not init:
+            break
+        try:
+            ckpt = resolve_checkpoint(init["from"])
+        except (ReadError, ParameterError):  # an ancestor no longer readable ends the chain
+            stages.append({"checkpoint": init["from"], "epoch": init.get("epoch"), "unreadable": True})
+            break
+        contract, path = read_contract(ckpt.path), ckpt.path
+    return stages[::-1]
+
+
+def _stage_lines(stages: list[dict[str, Any]]) -> list[str]:
+    if len(stages) < 2:
         return []
-    before = init.get("pretrained") or {}
-    spent = f", whose training took {before['train_seconds'] / 60:.1f} min" if before.get("train_seconds") else ""
-    return [f"- Fine-tuned: this run started from the weights of `{init['from']}` (its epoch {init.get('epoch')}, "
-            f"trained on {', '.join((init.get('data') or {}).get('scenes', {}).get('train') or []) or 'unrecorded scenes'}"
-            f"{spent}); the epochs and wall time above are this run's only."]
+    lines = ["- Trained in stages, each starting from the weights the one before kept (`lidarinspect train --init`):"]
+    for i, st in enumerate(stages, 1):
+        if st.get("unreadable"):
+            lines.append(f"  {i}. `{st['checkpoint']}` (epoch {st.get('epoch')}; its checkpoint is no longer readable)")
+            continue
+        spent = f", {st['seconds'] / 60:.1f} min" if st.get("seconds") else ""
+        lines.append(f"  {i}. {st['train_scenes']} train scenes, epoch {st['epoch']} of {st['epochs']} kept, "
+                     f"lr {st['lr']} (cosine), class weights {st['class_weights']}{spent}")
+    total = sum(st.get("seconds") or 0 for st in stages)
+    lines.append(f"- Wall time of all stages together: {total / 60:.1f} min of training.")
+    return lines
 
 
 def main() -> None:
@@ -115,6 +151,7 @@ def main() -> None:
                                  "points_scored")}
     contract["metrics"] = {**(contract.get("metrics") or {}), "test": keep,
                            "test_tta": {k: tta[k] for k in keep}}
+    contract["stages"] = training_stages(ckpt.contract, args.checkpoint)
     contract["pretrained"] = {"name": args.name, "train_seconds": round(args.seconds, 1),
                               "command": args.command}
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
