@@ -19,6 +19,7 @@ slots that are copies, and the largest loss / gradient difference between the fo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
 from pathlib import Path
@@ -61,20 +62,15 @@ def main() -> None:
     opt = torch.optim.Adam(model.parameters(), lr=1e-6)
     from lidarinspect.models.networks._robotnet_parts import autograd_loops
 
-    def distinct_autograd(x):
-        with autograd_loops():
-            return forward_distinct(model, x)
+    def distinct_autograd(x):  # timed inside autograd_loops() by step()
+        return forward_distinct(model, x)
 
     forms = {"every slot": model, "distinct points": lambda x: forward_distinct(model, x)}
     train_forms = {**forms, "distinct, autograd loops": distinct_autograd}
 
     def step(fwd, x, y) -> float:
         opt.zero_grad(set_to_none=True)
-        if fwd is distinct_autograd:
-            with autograd_loops():  # the backward runs outside the forward's call
-                loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
-                loss.backward()
-        else:
+        with autograd_loops() if fwd is distinct_autograd else contextlib.nullcontext():  # forward and backward
             loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
             loss.backward()
         opt.step()

@@ -1,8 +1,8 @@
-"""Hand-written backward passes for RobotNet's two per-rank loops (training speed on CPU).
+"""Hand-written backward passes for RobotNet's three per-rank loops (training speed on CPU).
 
 Eager autograd records every step of a per-rank loop (gather, subtract, ReLU, multiply-add for
 each of the k neighbour ranks) and replays it in reverse with a copy, an expand and a scatter per
-step: on a 2-core CPU a training step's backward took ~2.9× its forward. These functions compute
+step: on a 2-core CPU a training step's backward took ~2.7× its forward. These functions compute
 the same forward with the same loop (the same floating-point operations in the same order, so
 outputs are bit-identical to the plain loop), keep only their inputs, and in the backward
 recompute each rank's pair features once and add its gradient with one ``index_add_``.
