@@ -1,7 +1,7 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--speed 1.0] [--dask] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
+        [--speed 1.0] [--dask] [--processes] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
@@ -12,7 +12,11 @@ Cases, each in a fresh child process so its peak RSS is its own:
   building   a simulated building of --rooms rooms, the shipped robotnet-building model, once per
              --backends entry
   laz        a synthetic --laz-points LAZ survey (catenary-like, tiled along z) — skipped if 0
-  dask       the catenary case on a 2-worker LocalCluster (same labels as local, checked)
+  dask       the catenary case on a 2-worker LocalCluster (same labels as local, checked); its time
+             starts once the cluster is up
+  processes  the catenary case with --engine processes (--workers: one single-threaded worker
+             process per core; same labels as local, checked); its time includes starting the
+             workers, as a `segment` command's does
   stream     --stream-frames frames of the catenary survey through `segment --stream` (latency)
 Cases take turns run by run. Prints points/s (median of --repeats runs), peak RSS, and the real-time factor against the
 SICK LMS511 stream (25 Hz x 541 beams = 13,525 points/s).
@@ -124,7 +128,12 @@ def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: 
         return {"points": summary["points"], "seconds": time.perf_counter() - t0, "latency_ms": summary["latency_ms"],
                 "frames_per_second": summary["frames_per_second"], "rss_mb": _rss_mb()}
     tiles = None
-    if engine == "dask":
+    if engine == "processes":
+        from lidarinspect.segment.process_engine import ProcessTiles
+
+        seg.scene = "catenary"
+        tiles = ProcessTiles(seg)  # started inside the timed span: the workers' start counts
+    elif engine == "dask":
         from lidarinspect.segment.dask_engine import DaskTiles
 
         seg.scene = "catenary"
@@ -158,6 +167,7 @@ def main() -> None:
     p.add_argument("--laz-points", type=int, default=0)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dask", action="store_true")
+    p.add_argument("--processes", action="store_true", help="also the catenary case with --engine processes")
     p.add_argument("--stream-frames", type=int, default=1000)
     p.add_argument("--backends", default="torch", help="comma-separated backends for the catenary and building cases")
     p.add_argument("--batch-sizes", default="8", help="comma-separated samples per forward pass for the catenary "
@@ -183,6 +193,8 @@ def main() -> None:
         cases.append(("laz", paths["laz"], "local", "torch", sizes[0]))
     if args.dask:
         cases.append(("dask", paths["catenary"], "dask", "torch", sizes[0]))
+    if args.processes:
+        cases += [("processes", paths["catenary"], "processes", b, sizes[0]) for b in args.backends.split(",")]
     cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch", sizes[0]))
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
@@ -207,7 +219,7 @@ def main() -> None:
         pts = done[0]["points"]
         name = backend if len(sizes) == 1 else f"{backend} x{batch}"
         rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, name))
-        print(f"{case:<9} {engine:<6} {name:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
+        print(f"{case:<9} {engine:<9} {name:<8} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in done):7.0f} MB"
               + (f"  mIoU {100 * done[0]['miou']:.2f} %" if done[0].get("miou") is not None else "")
               + (f"  latency/frame median {done[0]['latency_ms']['median']} ms p95 {done[0]['latency_ms']['p95']} ms"
@@ -219,11 +231,12 @@ def main() -> None:
             same = other[5][0]["labels_sha"] == same_scene[0][5][0]["labels_sha"]
             print(f"{scene} {other[6]} vs {same_scene[0][6]}: labels identical: {same}; "
                   f"speed ratio {same_scene[0][3] / other[3]:.2f}")
-    local = next((r for r in rows if r[0] == "catenary"), None)
-    dask = next((r for r in rows if r[0] == "dask"), None)
-    if dask is not None and local is not None:
-        same = dask[5][0]["labels_sha"] == local[5][0]["labels_sha"]
-        print(f"dask vs local: labels identical: {same}; speed ratio dask/local {local[3] / dask[3]:.2f}")
+    for other in (r for r in rows if r[0] in ("dask", "processes")):
+        local = next((r for r in rows if r[0] == "catenary" and r[6] == other[6]), None)
+        if local is not None:
+            same = other[5][0]["labels_sha"] == local[5][0]["labels_sha"]
+            print(f"{other[0]} vs local ({other[6]}): labels identical: {same}; "
+                  f"speed ratio {other[0]}/local {local[3] / other[3]:.2f}")
     print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km at {args.speed:g} m/s, frame stride {args.frame_stride}; building {args.rooms} rooms")
 
 

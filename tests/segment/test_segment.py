@@ -147,6 +147,35 @@ def test_dask_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, se
     assert not (tmp_path / "bad.las").exists() and not (tmp_path / "bad.las.json").exists()
 
 
+def test_process_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, seg):
+    from lidarinspect.segment.process_engine import ProcessTiles, TileError
+
+    path, _ = survey
+    local = segment_file(path, tmp_path / "local.las", seg=seg, tile_windows=4)
+    with ProcessTiles(seg, workers=2) as engine:
+        many = segment_file(path, tmp_path / "proc.las", seg=seg, tile_windows=4, engine=engine)
+        assert many["engine"] == "processes" and engine.settings["threads"] == 1
+        engine.settings = {**engine.settings, "model": str(tmp_path / "gone.safetensors")}  # every task fails
+        with pytest.raises(TileError, match="tile 0 failed in a worker process after 1 retries: .*gone.safetensors"):
+            segment_file(path, tmp_path / "bad.las", seg=seg, tile_windows=4, engine=engine)
+        assert engine.failed == [0]
+    a, b = io.read(tmp_path / "local.las"), io.read(tmp_path / "proc.las")
+    assert np.array_equal(a.fields["label"], b.fields["label"]) and local["accuracy"] == many["accuracy"]
+    assert not (tmp_path / "bad.las").exists() and not (tmp_path / "bad.las.json").exists()
+    with pytest.raises(ParameterError, match="workers"):
+        ProcessTiles(seg, workers=0)
+
+
+def test_segment_command_runs_the_process_engine(tmp_path, survey):
+    path, cloud = survey
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "o.las"), "--no-progress",
+                                      "--engine", "processes", "--workers", "2"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert "processes engine" in result.output and len(io.read(tmp_path / "o.las")) == len(cloud)
+    bad = CliRunner().invoke(app, ["segment", str(path), "--engine", "threads"])
+    assert isinstance(bad.exception, ParameterError) and "local, processes or dask" in str(bad.exception)
+
+
 def _frames_head(folder, n):
     from lidarinspect.io.frames import Frames, read_frames_raw
 

@@ -60,9 +60,11 @@ def segment(
     chunk_size: Annotated[int, typer.Option(help="Points read per chunk (bounded memory).")] = 1_000_000,
     threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the sampling (same seed, same labels).")] = 0,
-    engine: Annotated[str, typer.Option(help="local | dask (tiles on a Dask cluster).")] = "local",
+    engine: Annotated[str, typer.Option(help="local (this process) | processes (tiles in --workers worker processes "
+                                        "of one thread each, all cores busy) | dask (tiles on a Dask cluster).")] = "local",
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (default: a LocalCluster).")] = None,
-    workers: Annotated[int, typer.Option(help="Worker processes of the LocalCluster.")] = 2,
+    workers: Annotated[int | None, typer.Option(help="Worker processes: --engine processes (default: one per "
+                                                "core), --engine dask's LocalCluster (default: 2).")] = None,
     stream: Annotated[str | None, typer.Option(help="Label frames as they arrive from a frames file, a ROS "
                                                "bag (LaserScan) or tcp://HOST:PORT (CoLa A LMDscandata); writes -o LAS/LAZ.")] = None,
     realtime: Annotated[bool, typer.Option("--realtime", help="Play a frames file at the scanner's 25 Hz (a bag at its stamps).")] = False,
@@ -92,8 +94,10 @@ def segment(
 
     from ..segment import Segmenter
 
-    if engine not in ("local", "dask"):
-        raise ParameterError(f"--engine must be local or dask, got {engine!r}")
+    if engine not in ("local", "processes", "dask"):
+        raise ParameterError(f"--engine must be local, processes or dask, got {engine!r}")
+    if workers is not None and workers < 1:
+        raise ParameterError(f"--workers must be >= 1, got {workers}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
                     tta=tta, block_stride=parse_block_stride(block_stride),
                     frame_stride=parse_frame_stride(frame_stride))
@@ -102,7 +106,11 @@ def segment(
     if engine == "dask":
         from ..segment.dask_engine import DaskTiles
 
-        tiles = DaskTiles(seg, scheduler=scheduler, workers=workers, scene=scene or "catenary")
+        tiles = DaskTiles(seg, scheduler=scheduler, workers=workers or 2, scene=scene or "catenary")
+    elif engine == "processes":
+        from ..segment.process_engine import ProcessTiles
+
+        tiles = ProcessTiles(seg, workers=workers, scene=scene or "catenary")
     try:
         _run(inputs, out, seg, scene, format, chunk_size, progress, console, tiles)
     finally:

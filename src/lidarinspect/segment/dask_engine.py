@@ -16,48 +16,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from ..core.errors import LidarInspectError, MissingDependency, ParameterError
+from ..core.errors import MissingDependency, ParameterError
 from ..core.pointcloud import PointCloud
-from ._xy_tiles import BlockTile, predict_blocks
+from ._workers import TileError, predict_block_tile, predict_tile, settings_of
+from ._xy_tiles import BlockTile
 from .engine import Segmenter
 
 __all__ = ["DaskTiles", "TileError"]
-
-_CACHE: dict[tuple, Segmenter] = {}
-
-
-class TileError(LidarInspectError):
-    """A tile failed on the cluster even after its retries."""
-
-    exit_code = 3
-
-
-def _settings(seg: Segmenter) -> dict[str, Any]:
-    return {"model": seg.model_spec, "scene": seg.scene, "backend": seg.backend_name, "batch_size": seg.batch_size,
-            "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing, "tta": seg.tta,
-            "block_stride": seg.block_stride, "frame_stride": seg.frame_stride}
-
-
-def _worker_segmenter(settings: dict[str, Any], scene: str) -> Segmenter:
-    key = (*sorted(settings.items()), scene)
-    seg = _CACHE.get(key)
-    if seg is None:
-        seg = _CACHE[key] = Segmenter(**{**settings, "scene": settings["scene"] or scene})
-    return seg
-
-
-def _predict_tile(settings: dict[str, Any], scene: str, xyz: np.ndarray, offset: np.ndarray,
-                  fields: dict[str, np.ndarray]) -> tuple[np.ndarray, int, dict[str, float]]:
-    """Run on a worker: the labels of one tile along the track."""
-    pred = _worker_segmenter(settings, scene).predict(PointCloud(xyz, offset, fields=fields), scene=scene)
-    return pred.labels, pred.samples, pred.seconds
-
-
-def _predict_block_tile(settings: dict[str, Any], scene: str, tile: BlockTile) -> tuple:
-    """Run on a worker: labels and shared evidence of one x-y tile of a building."""
-    return predict_blocks(_worker_segmenter(settings, scene), scene, tile)
 
 
 class DaskTiles:
@@ -74,7 +39,7 @@ class DaskTiles:
             raise MissingDependency("dask[distributed]", "dask", "the Dask engine (--engine dask)") from None
         if workers < 1 or retries < 0:
             raise ParameterError(f"workers must be >= 1 and retries >= 0, got {workers}, {retries}")
-        self.settings, self.scene, self.retries, self.workers = _settings(seg), scene, retries, workers
+        self.settings, self.scene, self.retries, self.workers = settings_of(seg), scene, retries, workers
         self._cluster = None
         if scheduler:
             self.client = Client(scheduler, timeout="30s")
@@ -92,12 +57,12 @@ class DaskTiles:
         self.failed: list[int] = []
 
     def submit(self, key: int, cloud: PointCloud) -> Any:
-        return self.client.submit(_predict_tile, self.settings, self.scene, cloud.xyz, cloud.offset,
+        return self.client.submit(predict_tile, self.settings, self.scene, cloud.xyz, cloud.offset,
                                   dict(cloud.fields), retries=self.retries, key=f"lidarinspect-tile-{key}-{id(cloud)}",
                                   pure=False)
 
     def submit_blocks(self, key: tuple[int, int], scene: str, tile: BlockTile) -> Any:
-        future = self.client.submit(_predict_block_tile, self.settings, scene, tile, retries=self.retries,
+        future = self.client.submit(predict_block_tile, self.settings, scene, tile, retries=self.retries,
                                     key=f"lidarinspect-xy-tile-{key[0]}-{key[1]}-{id(tile)}", pure=False)
         return key, future
 

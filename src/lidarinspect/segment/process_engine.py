@@ -1,0 +1,96 @@
+"""The process engine: label a survey's tiles in worker processes on this machine.
+
+>>> with ProcessTiles(seg, workers=2) as engine:         # two worker processes, one thread each
+...     summary = segment_file("survey.laz", "out.laz", seg=seg, engine=engine)   # doctest: +SKIP
+
+Each worker builds (once) a :class:`Segmenter` from the caller's settings with one torch thread, so
+its labels are exactly the local engine's (tested). On a 2-core CPU two single-threaded workers
+get through more samples than one process using both cores: RobotNet runs as ~1,200 small
+kernels per batch, and torch's intra-op threads split each of them (fork, join, and the Python
+between the kernels runs on one core). ``benchmarks/segment_bench.py --processes`` measures it.
+The workers start (spawn, import, load the model) while this process reads the first chunk.
+A tile whose task raises is submitted again ``retries`` times, then raises :class:`TileError`
+naming the tile; a worker that dies takes the pool with it, also a :class:`TileError`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from ..core.errors import ParameterError
+from ..core.pointcloud import PointCloud
+from ._workers import TileError, predict_block_tile, predict_tile, settings_of, warm
+from ._xy_tiles import BlockTile
+from .engine import Segmenter
+
+__all__ = ["ProcessTiles", "TileError", "default_workers"]
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class ProcessTiles:
+    """Submits tiles to ``workers`` worker processes (spawned, one torch thread each); use as a
+    context manager so the workers are shut down."""
+
+    name = "processes"
+
+    def __init__(self, seg: Segmenter, workers: int | None = None, retries: int = 1, scene: str = "catenary") -> None:
+        workers = default_workers() if workers is None else workers
+        if not isinstance(workers, int) or workers < 1 or retries < 0:
+            raise ParameterError(f"workers must be >= 1 and retries >= 0, got {workers!r}, {retries!r}")
+        self.settings, self.scene, self.retries, self.workers = settings_of(seg), scene, retries, workers
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self._calls: dict[Future, tuple[Any, tuple]] = {}
+        self.failed: list[Any] = []
+        # one warm-up task per worker: the pool spawns a process per task submitted while none is idle
+        self._warm = [self._pool.submit(warm, self.settings, scene) for _ in range(workers)]
+
+    def _submit(self, fn: Any, *args: Any) -> Future:
+        future = self._pool.submit(fn, *args)
+        self._calls[future] = (fn, args)
+        return future
+
+    def submit(self, key: int, cloud: PointCloud) -> Future:
+        return self._submit(predict_tile, self.settings, self.scene, cloud.xyz, cloud.offset, dict(cloud.fields))
+
+    def submit_blocks(self, key: tuple[int, int], scene: str, tile: BlockTile) -> tuple[tuple[int, int], Future]:
+        return key, self._submit(predict_block_tile, self.settings, scene, tile)
+
+    def result(self, key: Any, handle: Future) -> Any:
+        fn, args = self._calls.pop(handle)
+        for attempt in range(self.retries + 1):
+            try:
+                return handle.result()
+            except BrokenProcessPool as exc:
+                self.failed.append(key)
+                raise TileError(f"tile {key} failed: a worker process died ({exc}); the pool is closed") from exc
+            except Exception as exc:  # noqa: BLE001 - any worker-side failure becomes a typed, named error
+                if attempt == self.retries:
+                    self.failed.append(key)
+                    raise TileError(f"tile {key} failed in a worker process after {self.retries} retries: "
+                                    f"{type(exc).__name__}: {exc}") from exc
+                handle = self._pool.submit(fn, *args)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def result_blocks(self, handle: tuple[tuple[int, int], Future]) -> Any:
+        return self.result(handle[0], handle[1])
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._calls.clear()
+
+    def __enter__(self) -> ProcessTiles:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
