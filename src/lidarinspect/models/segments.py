@@ -101,17 +101,13 @@ def distinct_neighbours(model: torch.nn.Module, xyz: torch.Tensor, weight: np.nd
     each; bounds (S + 1,) where each sample starts in the row → (M, k) indices into the row.
     """
     k = int(model.k)
-    ranks = torch.arange(k, device=xyz.device)
+    near = torch.cat([model.neighbours(xyz[:, lo:hi])[0] + lo  # (q, k) nearest distinct points, padded when q < k
+                      for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True) if hi > lo])
     w = torch.from_numpy(np.ascontiguousarray(weight, dtype=np.int64)).to(xyz.device)
-    rows = []
-    for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
-        if hi <= lo:
-            continue
-        near = model.neighbours(xyz[:, lo:hi])[0]  # (q, k) nearest distinct points, padded when q < k
-        ends = w[lo:hi][near].cumsum(-1)  # ranks each neighbour fills in the padded row end here
-        pos = torch.searchsorted(ends, ranks.expand(len(near), k).contiguous(), right=True)
-        rows.append(near.gather(1, pos.clamp_max_(k - 1)) + lo)
-    return torch.cat(rows)
+    ends = w[near].cumsum(-1)  # ranks each neighbour fills in the padded row end here
+    ranks = torch.arange(k, device=xyz.device).expand(len(near), k).contiguous()
+    pos = torch.searchsorted(ends, ranks, right=True)
+    return near.gather(1, pos.clamp_max_(k - 1))
 
 
 def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
