@@ -45,6 +45,17 @@ def test_torch_backend_evaluates_repeated_points_once_with_the_same_result():
     assert np.allclose(a, b, atol=1e-4) and np.array_equal(a.argmax(-1), b.argmax(-1))
 
 
+def test_torch_backend_kdtree_knn_matches_the_models_own_search():
+    model = _model()
+    x = _batch(3, seed=4)
+    eager, kd = TorchBackend(model), TorchBackend(model, knn="kdtree")
+    assert eager.knn == "torch" and kd.knn == "kdtree"
+    a, b = eager(x), kd(x)
+    assert np.abs(a - b).max() <= 1e-4 and np.array_equal(a.argmax(-1), b.argmax(-1))
+    with pytest.raises(ParameterError, match="knn must be one of torch, kdtree"):
+        TorchBackend(model, knn="faiss")
+
+
 def test_unknown_backend_lists_the_known_ones():
     with pytest.raises(ParameterError, match="available: " + ", ".join(BACKENDS)):
         make_backend("tensorrt", _model())

@@ -117,6 +117,8 @@ def test_bad_inputs_raise_typed_errors_and_leave_no_output(tmp_path, survey, seg
         Segmenter(scene="tunnel")
     with pytest.raises(ParameterError):
         Segmenter(batch_size=0)
+    with pytest.raises(ParameterError, match="knn"):
+        Segmenter(knn="faiss")
     result = CliRunner().invoke(app, ["segment", str(tmp_path / "missing.las")])
     assert isinstance(result.exception, ReadError) and "missing.las" in str(result.exception)
 

@@ -8,6 +8,15 @@ A backend turns a batch of samples into per-point log-probabilities:
 Imports ``models`` and ``core`` only.
 """
 
-from .backends import ALIASES, BACKENDS, Backend, CompiledBackend, TorchBackend, make_backend
+from .backends import (
+    ALIASES,
+    BACKENDS,
+    KNN_BACKENDS,
+    KNN_SEARCHES,
+    Backend,
+    CompiledBackend,
+    TorchBackend,
+    make_backend,
+)
 
-__all__ = ["ALIASES", "BACKENDS", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]
+__all__ = ["ALIASES", "BACKENDS", "KNN_BACKENDS", "KNN_SEARCHES", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]

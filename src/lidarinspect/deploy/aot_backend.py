@@ -7,7 +7,8 @@ every process, static shapes), this backend:
 
 * compiles the network *without* its kNN, on the row of distinct points that
   :func:`lidarinspect.models.segments.forward_distinct` feeds it. So it skips the copies a short
-  window is topped up with, as eager does. The kNN and the bookkeeping stay in eager PyTorch;
+  window is topped up with, as eager does. The kNN (``knn``: as :class:`TorchBackend`'s) and the
+  bookkeeping stay outside;
 * exports it once with ``torch.export``, with the number of points and of samples dynamic, and
   compiles it with ``torch._inductor.aoti_compile_and_package`` into a ``.pt2`` package;
 * keeps the package under ``cache_root()/aot``, keyed by the weights, the input channels,
@@ -113,7 +114,7 @@ class AotBackend(GraphBackend, TorchBackend):
 
     name = "torch-aot"
 
-    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None) -> None:
+    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None, knn: str = "torch") -> None:
         if device != "cpu":
             raise ParameterError(f"the torch-aot backend runs on the CPU, not {device!r}")
         if not getattr(model, "supports_segments", False):
@@ -122,7 +123,7 @@ class AotBackend(GraphBackend, TorchBackend):
         if _cxx_compiler() is None:
             raise MissingTool("backend 'torch-aot' needs a C++ compiler (AOTInductor builds the network with it): "
                               "install one (apt install g++) or use --backend torch")
-        super().__init__(model, device=device, threads=threads, distinct=True)
+        super().__init__(model, device=device, threads=threads, distinct=True, knn=knn)
         self._runner: Any = None
         self.path: Path | None = None
         self.compiled_now = False
@@ -146,7 +147,8 @@ class AotBackend(GraphBackend, TorchBackend):
 
     def _run(self, batch: np.ndarray) -> np.ndarray:
         with self._torch.inference_mode():
-            out = self._forward_distinct(self.model, self._torch.from_numpy(batch), network=self._network)
+            out = self._forward_distinct(self.model, self._torch.from_numpy(batch), network=self._network,
+                                         search=self._search)
         return out.float().numpy()
 
     def __repr__(self) -> str:

@@ -14,12 +14,15 @@ import numpy as np
 
 from ..core.errors import MissingTool, ParameterError
 
-__all__ = ["BACKENDS", "ALIASES", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
+__all__ = ["BACKENDS", "ALIASES", "KNN_SEARCHES", "KNN_BACKENDS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
 BACKENDS = ("torch", "torch-compile", "torch-aot", "onnxruntime", "openvino", "openvino-bf16", "tvm", "auto")
 #: other names accepted for a backend
 ALIASES = {"compile": "torch-compile"}
+#: the kNN searches of the backends that take a ``knn`` option, and those backends
+KNN_SEARCHES = ("torch", "kdtree")
+KNN_BACKENDS = ("torch", "torch-aot")
 
 
 class Backend(Protocol):
@@ -35,15 +38,25 @@ class TorchBackend:
     once per distinct point when the model allows it (RobotNet:
     :func:`lidarinspect.models.segments.forward_distinct`); the output is the same up to float
     rounding, and the cost falls with the share of copies (``distinct=False``: every slot).
+    ``knn``: where the kNN rows of those distinct points come from: ``"torch"`` (the model's own
+    search, ``torch.topk``: eager PyTorch as it is, the reference of every parity check) or
+    ``"kdtree"`` (a KD-tree per sample, :mod:`lidarinspect.models.host_knn`: ~2× faster with one
+    torch thread, exact distances, equal distances lower index first; what ``segment`` uses).
     """
 
     name = "torch"
 
-    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None, distinct: bool = True) -> None:
+    def __init__(self, model: Any, device: str = "cpu", threads: int | None = None, distinct: bool = True,
+                 knn: str = "torch") -> None:
         import torch
 
+        from ..models.host_knn import kdtree_rows
         from ..models.segments import forward_distinct
 
+        if knn not in KNN_SEARCHES:
+            raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
+        self.knn = knn
+        self._search = kdtree_rows if knn == "kdtree" else None
         self._forward_distinct = forward_distinct
         if threads is not None:
             if threads < 1:
@@ -60,7 +73,8 @@ class TorchBackend:
             raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
         with self._torch.inference_mode():
             points = self._torch.from_numpy(batch).to(self.device)
-            out = self._forward_distinct(self.model, points) if self.distinct else self.model(points)
+            out = (self._forward_distinct(self.model, points, search=self._search) if self.distinct
+                   else self.model(points))
         return out.float().cpu().numpy()
 
     def warmup(self, shape: tuple[int, int, int]) -> None:

@@ -22,7 +22,11 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["Segments", "distinct_rows", "distinct_neighbours", "forward_distinct"]
+__all__ = ["Segments", "Search", "distinct_rows", "distinct_neighbours", "forward_distinct"]
+
+#: a kNN search over samples laid end to end: (xyz (M, 3) float32, bounds (S + 1,), k) → (M, k) int64
+#: row indices, each sample's rows among its own points (e.g. :func:`.host_knn.kdtree_rows`)
+Search = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -88,21 +92,25 @@ def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def distinct_neighbours(model: torch.nn.Module, xyz: torch.Tensor, weight: np.ndarray, bounds: np.ndarray,
-                        ) -> torch.Tensor:
+                        search: Search | None = None) -> torch.Tensor:
     """The kNN rows the padded samples would give, found among each sample's distinct points.
 
     In a padded sample a point with w copies fills w consecutive ranks of every neighbour list
     (its copies lie at the same distance), so each row of ``model.neighbours`` on the distinct
     points, each neighbour repeated by its count and cut at k, is the padded row mapped to
     distinct points (up to the order of points at exactly equal distances). The search then
-    runs over the distinct points only, not over every slot.
+    runs over the distinct points only, not over every slot. ``search``: another search for the
+    rows on the distinct points (default: ``model.neighbours`` on each sample).
 
     Shapes: xyz (1, M, 3) the distinct points of the samples end to end; weight (M,) copies of
     each; bounds (S + 1,) where each sample starts in the row → (M, k) indices into the row.
     """
     k = int(model.k)
-    near = torch.cat([model.neighbours(xyz[:, lo:hi])[0] + lo  # (q, k) nearest distinct points, padded when q < k
-                      for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True) if hi > lo])
+    if search is not None:
+        near = torch.from_numpy(search(xyz[0].detach().cpu().numpy(), bounds, k)).to(xyz.device)
+    else:
+        near = torch.cat([model.neighbours(xyz[:, lo:hi])[0] + lo  # (q, k) nearest distinct points, padded if q < k
+                          for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True) if hi > lo])
     w = torch.from_numpy(np.ascontiguousarray(weight, dtype=np.int64)).to(xyz.device)
     ends = w[near].cumsum(-1)  # ranks each neighbour fills in the padded row end here
     ranks = torch.arange(k, device=xyz.device).expand(len(near), k).contiguous()
@@ -112,7 +120,7 @@ def distinct_neighbours(model: torch.nn.Module, xyz: torch.Tensor, weight: np.nd
 
 def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
                      network: Callable[[torch.Tensor, torch.Tensor, Segments], torch.Tensor] | None = None,
-                     ) -> torch.Tensor:
+                     search: Search | None = None) -> torch.Tensor:
     """``model(points)`` evaluated once per distinct point of each sample.
 
     For a model with ``neighbours(xyz)`` and ``forward_with_neighbours(points, idx, segments)``
@@ -124,6 +132,7 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
     distances (quantised coordinates), the two searches may order them differently.
     ``network(points, idx, segments)``: what runs the network on the row (default
     ``model.forward_with_neighbours``; a compiled form of it, :mod:`lidarinspect.deploy.aot_backend`).
+    ``search``: the kNN search of :func:`distinct_neighbours` (default ``model.neighbours``).
 
     Shapes: points (B, N, C) → (B, N, K) log-probabilities.
     """
@@ -135,7 +144,8 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
     sample = first // n
     weight = np.bincount(inverse, minlength=len(first))
     flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
-    row_idx = distinct_neighbours(model, flat[..., :3].contiguous(), weight, np.searchsorted(sample, np.arange(b + 1)))
+    row_idx = distinct_neighbours(model, flat[..., :3].contiguous(), weight, np.searchsorted(sample, np.arange(b + 1)),
+                                  search)
     segments = Segments.from_arrays(sample, weight, b, device=points.device)
     out = (network or model.forward_with_neighbours)(flat, row_idx.unsqueeze(0), segments)
     return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)

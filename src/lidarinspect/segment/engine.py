@@ -21,7 +21,7 @@ import numpy as np
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
-from ..deploy import ALIASES, BACKENDS, make_backend
+from ..deploy import ALIASES, BACKENDS, KNN_BACKENDS, KNN_SEARCHES, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..preprocess.features import mirror_x, model_features
 from ._plan import SamplingPlan, check_frame_stride
@@ -90,18 +90,27 @@ class Segmenter:
             follows a robot that changes speed and no chunk or tile boundary changes it; 1 for a
             model whose contract does not record its ``frame_spacing_m``, and in streaming.
             Block (building) models are not affected.
+        knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
+            :class:`lidarinspect.deploy.TorchBackend`): ``"kdtree"`` (the default: a KD-tree per
+            sample, ~2× faster than ``torch.topk`` with one torch thread, as each worker of the
+            process and Dask engines has) or ``"torch"`` (the model's own search). The two differ
+            only in the order of points at exactly equal distances and in float32 near-ties
+            (``benchmarks/knn_bench.py``).
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int | str = "auto") -> None:
+                 frame_stride: int | str = "auto", knn: str = "kdtree") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
             raise ParameterError(f"batch_size must be >= 1, got {batch_size}")
         if backend not in BACKENDS and backend not in ALIASES:
             raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
+        if knn not in KNN_SEARCHES:
+            raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
+        self.knn = knn
         if not frame_spacing > 0:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
@@ -124,7 +133,9 @@ class Segmenter:
             spec = default_pretrained(SCENES[scene])
         if spec not in self._loaded:
             ckpt = resolve_checkpoint(spec)
-            backend = make_backend(self.backend_name, ckpt.build_model(), threads=self.threads)
+            name = ALIASES.get(self.backend_name, self.backend_name)
+            knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
+            backend = make_backend(name, ckpt.build_model(), threads=self.threads, **knn)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride))
             channels = int(ckpt.model_kwargs.get("in_channels", 3))

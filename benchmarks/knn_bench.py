@@ -1,0 +1,100 @@
+"""RobotNet's kNN rows: ``torch.topk`` (``RobotNet.neighbours``) against a KD-tree per sample
+(``models.host_knn.kdtree_rows``), on the distinct points of real ``segment`` batches and on
+uniform samples of --points points; torch at 1 and 2 threads; the two take turns repeat by repeat.
+
+    python benchmarks/knn_bench.py [--km 0.2] [--speed 0.4] [--batches 40] [--points 1000] [--repeats 7]
+
+Also prints how often the two agree: rows identical, and rows whose neighbour sets (the last rank
+aside) differ — apart from near-ties in float32, only points at exactly equal distances (common
+with LAS's quantised coordinates) may be ordered otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def _segment_batches(km: float, speed: float, limit: int) -> list[np.ndarray]:
+    from lidarinspect import io
+    from lidarinspect.cli.main import main as cli
+    from lidarinspect.segment import Segmenter
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cli(["simulate", "catenary", "--km", str(km), "--speed", str(speed), "--seed", "9100", "-o", tmp])
+        cloud = io.read(next(Path(tmp).glob("*.las")))
+    seg = Segmenter(scene="catenary")
+    _, backend, plan = seg.load("catenary")
+    batches: list[np.ndarray] = []
+    samples: list[np.ndarray] = []
+    for idx, center in seg.samples(cloud, plan):
+        samples.append((cloud.xyz[idx] - center).astype(np.float32))
+        if len(samples) == seg.batch_size:
+            batches.append(np.stack(samples))
+            samples = []
+        if len(batches) == limit:
+            break
+    return batches
+
+
+def _rows(batch: np.ndarray) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
+    from lidarinspect.models.segments import distinct_rows
+
+    b, n, _ = batch.shape
+    first, inverse = distinct_rows(batch)
+    flat = torch.from_numpy(batch.reshape(b * n, -1)[first, :3]).unsqueeze(0)
+    return flat, np.bincount(inverse, minlength=len(first)), np.searchsorted(first // n, np.arange(b + 1))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--km", type=float, default=0.2)
+    p.add_argument("--speed", type=float, default=0.4)
+    p.add_argument("--batches", type=int, default=40)
+    p.add_argument("--points", type=int, default=1000)
+    p.add_argument("--repeats", type=int, default=7)
+    args = p.parse_args()
+    from lidarinspect.models.host_knn import kdtree_rows
+    from lidarinspect.models.pretrained import resolve_checkpoint
+    from lidarinspect.models.segments import distinct_neighbours
+
+    model = resolve_checkpoint("robotnet-catenary").build_model().eval()
+    rows = [_rows(b) for b in _segment_batches(args.km, args.speed, args.batches)]
+    g = torch.Generator().manual_seed(0)
+    uniform = [(torch.rand(1, args.points, 3, generator=g) * torch.tensor([6.0, 8.0, 40.0]), np.ones(args.points, np.int64),
+                np.array([0, args.points])) for _ in range(4)]
+    cases = {"segment batches": rows, f"1 x {args.points} uniform": uniform}
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        for case, data in cases.items():
+            times: dict[str, list[float]] = {"torch.topk": [], "KD-tree": []}
+            with torch.inference_mode():
+                for _ in range(args.repeats + 1):
+                    for name, search in (("torch.topk", None), ("KD-tree", kdtree_rows)):
+                        t0 = time.perf_counter()
+                        for flat, w, bounds in data:
+                            distinct_neighbours(model, flat, w, bounds, search)
+                        times[name].append(1000 * (time.perf_counter() - t0) / len(data))
+            med = {k: statistics.median(v[1:]) for k, v in times.items()}
+            print(f"{case:<22} {threads} thread{'s' if threads > 1 else ' '}: torch.topk {med['torch.topk']:7.2f} ms, "
+                  f"KD-tree {med['KD-tree']:7.2f} ms per batch  (x{med['torch.topk'] / med['KD-tree']:.2f})")
+    same = differ = total = 0
+    with torch.inference_mode():
+        for flat, w, bounds in rows:
+            a = distinct_neighbours(model, flat, w, bounds).numpy()
+            b = distinct_neighbours(model, flat, w, bounds, kdtree_rows).numpy()
+            same += int((a == b).all(1).sum())
+            differ += sum(set(x[:-1]) != set(y[:-1]) for x, y in zip(a, b, strict=True))
+            total += len(a)
+    print(f"segment batches: {len(rows)} of 8 samples, {total:,} rows: {100 * same / total:.2f} % identical, "
+          f"{100 * differ / total:.2f} % with another neighbour set (last rank aside)")
+
+
+if __name__ == "__main__":
+    main()
