@@ -3,6 +3,10 @@
     python benchmarks/runtime_bench.py [--points 1000] [--batches 1,16] [--repeats 10]
         [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm] [--threads 2]
 
+A backend NAME+kdtree (``torch+kdtree``, ``torch-aot+kdtree``) is that backend with its kNN rows from
+a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``; plain ``torch``
+is eager PyTorch as it is, the reference of every ratio and parity figure.
+
 RobotNet (the shipped robotnet-catenary: 8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
 each batch size; every figure is the median of --repeats timed forwards after a warm-up (the
@@ -58,7 +62,8 @@ def main() -> None:
     backends = {}
     for name in args.backends.split(","):
         t0 = time.perf_counter()
-        be = make_backend(name, robotnet, threads=args.threads)
+        base, _, knn = name.partition("+")  # e.g. torch+kdtree: the backend with the KD-tree kNN
+        be = make_backend(base, robotnet, threads=args.threads, **({"knn": knn} if knn else {}))
         be.warmup((1, args.points, 3))
         backends[name] = be
         extra = ""
@@ -68,14 +73,14 @@ def main() -> None:
             extra = f"; {tuning_history(be.library.parent)['trials']} tuning trials, {be.library.name}"
         print(f"backend {name:<12} ready in {time.perf_counter() - t0:6.1f} s (export / compile included{extra})",
               flush=True)
-    eager = backends.get("torch") or make_backend("torch", robotnet, threads=args.threads)
+    eager = backends.get("torch") or make_backend("torch", robotnet, threads=args.threads)  # knn="torch"
     rows = []
     for b in (int(v) for v in args.batches.split(",")):
         x = (np.random.default_rng(b).random((b, args.points, 3)) * 3).astype(np.float32)
         ref = eager(x)
         base_ms = _median_ms(eager, x, args.repeats)
         for name, be in backends.items():
-            if b > 1 and name == "torch-compile":
+            if b > 1 and name.startswith("torch-compile"):
                 be.warmup((b, args.points, 3))  # a new static shape: compiled before timing
             ms = _median_ms(be, x, args.repeats)
             out = be(x)
