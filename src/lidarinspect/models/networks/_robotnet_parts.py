@@ -27,7 +27,7 @@ from ..ops import gather
 from ..segments import Segments
 from ._rank_grad import dense_window, depthwise_window, rank_aggregate
 
-__all__ = ["rank_loops", "autograd_loops", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
+__all__ = ["rank_loops", "autograd_loops", "rank_major", "pointwise", "window_conv", "pair_difference", "CAttention", "SAttention", "Attention", "DPModule", "LocalFeature", "Block"]
 
 
 _RANK_LOOPS = ContextVar("rank_loops", default=False)
@@ -77,6 +77,13 @@ def _recording(*tensors: torch.Tensor) -> bool:
     then run as :mod:`._rank_grad`'s functions, whose backward is written out (same forward)."""
     return (torch.is_grad_enabled() and _plain_eager() and not _AUTOGRAD_LOOPS.get()
             and any(t.requires_grad for t in tensors))
+
+
+def rank_major(idx: torch.Tensor) -> torch.Tensor:
+    """The kNN index with the rank first, contiguous: ``rank_major(idx)[j]`` is every point's
+    j-th neighbour without a copy (``idx[..., j]`` is strided, and a gather through it copies it
+    first: one copy per rank and layer). Shapes: (B, N, k) → (k, B, N)."""
+    return idx.movedim(-1, 0).contiguous()
 
 
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
@@ -135,9 +142,10 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
     if _recording(x, conv.weight):
         out = depthwise_window(x, conv.weight[:, 0, :], idx)
         return out + conv.bias if conv.bias is not None else out
-    out = gather(x, idx[..., 0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
+    ranks = rank_major(idx[..., :kk])
+    out = gather(x, ranks[0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
     for j in range(1, kk):
-        out.addcmul_(gather(x, idx[..., j]), conv.weight[:, 0, j])
+        out.addcmul_(gather(x, ranks[j]), conv.weight[:, 0, j])
     return out + conv.bias if conv.bias is not None else out
 
 
@@ -317,8 +325,9 @@ class Block(nn.Module):
         if _recording(neighbour, centre):  # training: the same loop, its backward written out
             return torch.cat([rank_aggregate(neighbour, centre, idx), feats], -1)
         total = torch.zeros_like(moved[..., :width])
+        ranks = rank_major(idx)
         for j in range(idx.shape[-1]):
-            pair = gather(neighbour, idx[..., j]).sub_(centre).relu_()  # (B, N, 2·width)
+            pair = gather(neighbour, ranks[j]).sub_(centre).relu_()  # (B, N, 2·width)
             total = total.addcmul_(pair[..., :width], pair[..., width:])
         return torch.cat([total, feats], -1)
 
