@@ -83,7 +83,7 @@ def rank_major(idx: torch.Tensor) -> torch.Tensor:
     """The kNN index with the rank first, contiguous: ``rank_major(idx)[j]`` is every point's
     j-th neighbour without a copy (``idx[..., j]`` is strided, and a gather through it copies it
     first: one copy per rank and layer). Shapes: (B, N, k) → (k, B, N)."""
-    return idx.movedim(-1, 0).contiguous()
+    return idx.permute(2, 0, 1).contiguous()  # (not movedim(-1, 0): ONNX gets a perm of -1)
 
 
 def pointwise(conv: nn.Conv1d | nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
