@@ -4,6 +4,7 @@ tile order and offsets; typed errors and no partial output on bad input."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -149,14 +150,19 @@ def test_dask_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, se
     assert not (tmp_path / "bad.las").exists() and not (tmp_path / "bad.las.json").exists()
 
 
-def test_process_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, seg):
+def test_process_engine_matches_local_and_reports_failed_tiles(tmp_path, survey, seg, monkeypatch):
     from lidarinspect.segment.process_engine import ProcessTiles, TileError
 
     path, _ = survey
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
     local = segment_file(path, tmp_path / "local.las", seg=seg, tile_windows=4)
     with ProcessTiles(seg, workers=2) as engine:
         many = segment_file(path, tmp_path / "proc.las", seg=seg, tile_windows=4, engine=engine)
         assert many["engine"] == "processes" and engine.settings["threads"] == 1
+        # the workers' OpenMP runtimes started single-threaded (torch-aot's kernels read only that);
+        # this process's environment is as it was
+        assert engine._pool.submit(os.getenv, "OMP_NUM_THREADS").result() == "1"
+        assert os.environ["OMP_NUM_THREADS"] == "2"
         engine.settings = {**engine.settings, "model": str(tmp_path / "gone.safetensors")}  # every task fails
         with pytest.raises(TileError, match="tile 0 failed in a worker process after 1 retries: .*gone.safetensors"):
             segment_file(path, tmp_path / "bad.las", seg=seg, tile_windows=4, engine=engine)

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any
 
 from ..core.errors import ParameterError
@@ -38,6 +40,28 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: what a worker's OpenMP / BLAS runtimes read when they load: one thread each. torch's
+#: set_num_threads(1) does not reach the kernels of an AOTInductor package (torch-aot), whose
+#: OpenMP regions otherwise take every core in every worker (the 16 km benchmark survey took
+#: 122.49 s with torch-aot in 2 workers that way, 54.15 s with eager PyTorch)
+_CHILD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """``os.environ`` with :data:`_CHILD_ENV` while worker processes are spawned, then as before."""
+    saved = {k: os.environ.get(k) for k in _CHILD_ENV}
+    os.environ.update(_CHILD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class ProcessTiles:
     """Submits tiles to ``workers`` worker processes (spawned, one torch thread each); use as a
     context manager so the workers are shut down."""
@@ -52,8 +76,10 @@ class ProcessTiles:
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
         self._calls: dict[Future, tuple[Any, tuple]] = {}
         self.failed: list[Any] = []
-        # one warm-up task per worker: the pool spawns a process per task submitted while none is idle
-        self._warm = [self._pool.submit(warm, self.settings, scene) for _ in range(workers)]
+        # one warm-up task per worker: the pool spawns a process per task submitted while none is
+        # idle, so the workers start here, with this environment
+        with _single_threaded_children():
+            self._warm = [self._pool.submit(warm, self.settings, scene) for _ in range(workers)]
 
     def _submit(self, fn: Any, *args: Any) -> Future:
         future = self._pool.submit(fn, *args)
