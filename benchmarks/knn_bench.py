@@ -2,7 +2,11 @@
 (``models.host_knn.kdtree_rows``), on the distinct points of real ``segment`` batches and on
 uniform samples of --points points; torch at 1 and 2 threads; the two take turns repeat by repeat.
 
-    python benchmarks/knn_bench.py [--km 0.2] [--speed 0.4] [--batches 40] [--points 1000] [--repeats 7]
+    python benchmarks/knn_bench.py [--km 1] [--speed 0.4] [--batches 40] [--points 1000] [--repeats 7]
+        [--work runs/segment_batches]
+
+The batches are segment_batches_bench's (a --km survey simulated once under --work, cut as
+``lidarinspect segment`` cuts it).
 
 Also prints how often the two agree: rows identical, and rows whose neighbour sets (the last rank
 aside) differ — apart from near-ties in float32, only points at exactly equal distances (common
@@ -13,34 +17,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-
-
-def _segment_batches(km: float, speed: float, limit: int) -> list[np.ndarray]:
-    from lidarinspect import io
-    from lidarinspect.cli.main import main as cli
-    from lidarinspect.segment import Segmenter
-
-    with tempfile.TemporaryDirectory() as tmp:
-        cli(["simulate", "catenary", "--km", str(km), "--speed", str(speed), "--seed", "9100", "-o", tmp])
-        cloud = io.read(next(Path(tmp).glob("*.las")))
-    seg = Segmenter(scene="catenary")
-    _, backend, plan = seg.load("catenary")
-    batches: list[np.ndarray] = []
-    samples: list[np.ndarray] = []
-    for idx, center in seg.samples(cloud, plan):
-        samples.append((cloud.xyz[idx] - center).astype(np.float32))
-        if len(samples) == seg.batch_size:
-            batches.append(np.stack(samples))
-            samples = []
-        if len(batches) == limit:
-            break
-    return batches
+from _survey import survey_batches
 
 
 def _rows(batch: np.ndarray) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
@@ -54,18 +36,19 @@ def _rows(batch: np.ndarray) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--km", type=float, default=0.2)
+    p.add_argument("--km", type=float, default=1.0)
     p.add_argument("--speed", type=float, default=0.4)
     p.add_argument("--batches", type=int, default=40)
     p.add_argument("--points", type=int, default=1000)
     p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--work", type=Path, default=Path("runs/segment_batches"))
     args = p.parse_args()
     from lidarinspect.models.host_knn import kdtree_rows
     from lidarinspect.models.pretrained import resolve_checkpoint
     from lidarinspect.models.segments import distinct_neighbours
 
     model = resolve_checkpoint("robotnet-catenary").build_model().eval()
-    rows = [_rows(b) for b in _segment_batches(args.km, args.speed, args.batches)]
+    rows = [_rows(b) for b in survey_batches(args.km, args.speed, args.batches, args.work)[1]]
     g = torch.Generator().manual_seed(0)
     uniform = [(torch.rand(1, args.points, 3, generator=g) * torch.tensor([6.0, 8.0, 40.0]), np.ones(args.points, np.int64),
                 np.array([0, args.points])) for _ in range(4)]

@@ -19,25 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-
-def _batches(survey: Path, count: int) -> list[np.ndarray]:
-    from lidarinspect.io import read
-    from lidarinspect.preprocess.features import model_features
-    from lidarinspect.segment.engine import Segmenter
-
-    cloud = read(survey)
-    seg = Segmenter(scene="catenary")
-    _, _, plan = seg.load("catenary")
-    lo, hi = cloud.xyz.min(0), cloud.xyz.max(0)
-    samples = []
-    for idx, center in seg.samples(cloud, plan, (lo, hi)):
-        local = cloud.xyz[idx]
-        samples.append(model_features(plan.features, local - center, {}, local=local, lo=lo, hi=hi,
-                                      intensity_scale=plan.intensity_scale, where=str(survey)))
-        if len(samples) == 8 * count:
-            break
-    return [np.stack(samples[i:i + 8]) for i in range(0, len(samples) - 7, 8)]
+from _survey import survey_batches
 
 
 def main() -> None:
@@ -52,16 +34,10 @@ def main() -> None:
 
     import torch
 
-    from lidarinspect.cli import main as cli
     from lidarinspect.deploy import make_backend
     from lidarinspect.models.pretrained import resolve_checkpoint
 
-    folder = args.work / f"cat_{args.km:g}km_{args.speed:g}mps"
-    survey = folder / "catenary-s9100.las"
-    if not survey.is_file():
-        cli(["simulate", "catenary", "--km", str(args.km), "--speed", str(args.speed), "--seed", "9100",
-             "--split", "test", "-o", str(folder)])
-    batches = _batches(survey, args.batches)
+    survey, batches = survey_batches(args.km, args.speed, args.batches, args.work)
     slots = sum(b.shape[0] * b.shape[1] for b in batches)
     distinct = sum(len(np.unique(s.view(np.dtype((np.void, s.dtype.itemsize * s.shape[1]))))) for b in batches for s in b)
     print(f"{len(batches)} batches x 8 x 512 points of {survey}: {slots:,} slots, {distinct:,} distinct points; "
