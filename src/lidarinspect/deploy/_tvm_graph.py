@@ -48,23 +48,18 @@ def export_module(model: Any) -> Any:
 
 def host_neighbours(batch: Any, k: int, workers: int = -1) -> Any:
     """The (B, N, k) int64 kNN index of every point among its sample's points, nearest first,
-    the point itself included (as ``RobotNet.neighbours``; padded with the farthest when N < k).
+    the point itself included (as ``RobotNet.neighbours``; padded with the farthest when N < k):
+    :func:`lidarinspect.models.host_knn.kdtree_rows` on each sample.
 
     Shapes: batch (B, N, C) float32 numpy, xyz first → (B, N, k) int64.
     """
     import numpy as np
-    from scipy.spatial import cKDTree
+
+    from ..models.host_knn import kdtree_rows
 
     b, n = batch.shape[:2]
-    kk = min(k, n)
-    out = np.empty((b, n, k), dtype=np.int64)
-    for i in range(b):
-        xyz = np.ascontiguousarray(batch[i, :, :3], dtype=np.float64)
-        _, idx = cKDTree(xyz).query(xyz, kk, workers=workers)
-        idx = idx.reshape(n, kk)
-        out[i, :, :kk] = idx
-        out[i, :, kk:] = idx[:, -1:]
-    return out
+    rows = kdtree_rows(np.asarray(batch)[..., :3].reshape(b * n, 3), np.arange(b + 1) * n, k, workers=workers)
+    return (rows.reshape(b, n, k) - (np.arange(b) * n).reshape(b, 1, 1))
 
 
 def _max_dim(node: Any, importer: Any) -> Any:

@@ -21,8 +21,9 @@ import numpy as np
 __all__ = ["kdtree_rows"]
 
 
-def kdtree_rows(xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
-    """Each point's ``k`` nearest points of its own sample (see the module docstring)."""
+def kdtree_rows(xyz: np.ndarray, bounds: np.ndarray, k: int, workers: int = 1) -> np.ndarray:
+    """Each point's ``k`` nearest points of its own sample (see the module docstring);
+    ``workers``: threads of each sample's query (SciPy's: -1 for every core)."""
     from scipy.spatial import cKDTree
 
     xyz = np.asarray(xyz)
@@ -34,7 +35,7 @@ def kdtree_rows(xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
             continue
         pts = xyz[lo:hi].astype(np.float64)
         kk = min(k, hi - lo)
-        dist, idx = cKDTree(pts).query(pts, kk)
+        dist, idx = cKDTree(pts).query(pts, kk, workers=workers)
         dist, idx = dist.reshape(-1, kk), idx.reshape(-1, kk)
         tied = np.flatnonzero((dist[:, 1:] == dist[:, :-1]).any(axis=1))
         if len(tied):  # equal distances: lower index first
