@@ -100,6 +100,11 @@ def test_a_building_is_labelled_with_the_indoor_model(tmp_path):
     with DaskTiles(seg, workers=2, scene="building") as engine:  # the x-y tiles on a LocalCluster
         dist = segment_file(src, tmp_path / "d.las", seg=seg, chunk_size=50_000, tile_blocks=3, engine=engine)
     assert dist["engine"] == "dask" and np.array_equal(io.read(tmp_path / "d.las").fields["label"], whole)
+    from lidarinspect.segment.process_engine import ProcessTiles
+
+    with ProcessTiles(seg, workers=2, scene="building") as engine:  # the x-y tiles in worker processes
+        proc = segment_file(src, tmp_path / "p.las", seg=seg, chunk_size=50_000, tile_blocks=3, engine=engine)
+    assert proc["engine"] == "processes" and np.array_equal(io.read(tmp_path / "p.las").fields["label"], whole)
     # the default overlapping blocks (a third of a block apart) against the checkpoint's own 1 m stride
     fast = segment_file(src, tmp_path / "f.las", seg=Segmenter(block_stride=None), chunk_size=100_000)
     assert 4 * fast["samples"] < summary["samples"]  # ~9 blocks per point, fewer at the edges

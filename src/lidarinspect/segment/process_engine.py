@@ -62,6 +62,10 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ[k] = v
 
 
+#: what :meth:`ProcessTiles.submit` returns: the task's future, and the call to repeat on a retry
+_Handle = tuple[Future, Any, tuple]
+
+
 class ProcessTiles:
     """Submits tiles to ``workers`` worker processes (spawned, one torch thread each); use as a
     context manager so the workers are shut down."""
@@ -74,46 +78,44 @@ class ProcessTiles:
             raise ParameterError(f"workers must be >= 1 and retries >= 0, got {workers!r}, {retries!r}")
         self.settings, self.scene, self.retries, self.workers = settings_of(seg), scene, retries, workers
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-        self._calls: dict[Future, tuple[Any, tuple]] = {}
         self.failed: list[Any] = []
         # one warm-up task per worker: the pool spawns a process per task submitted while none is
         # idle, so the workers start here, with this environment
         with _single_threaded_children():
-            self._warm = [self._pool.submit(warm, self.settings, scene) for _ in range(workers)]
+            for _ in range(workers):
+                self._pool.submit(warm, self.settings, scene)
 
-    def _submit(self, fn: Any, *args: Any) -> Future:
-        future = self._pool.submit(fn, *args)
-        self._calls[future] = (fn, args)
-        return future
+    def _submit(self, fn: Any, *args: Any) -> _Handle:
+        return self._pool.submit(fn, *args), fn, args
 
-    def submit(self, key: int, cloud: PointCloud) -> Future:
+    def submit(self, key: int, cloud: PointCloud) -> _Handle:
         return self._submit(predict_tile, self.settings, self.scene, cloud.xyz, cloud.offset, dict(cloud.fields))
 
-    def submit_blocks(self, key: tuple[int, int], scene: str, tile: BlockTile) -> tuple[tuple[int, int], Future]:
+    def submit_blocks(self, key: tuple[int, int], scene: str, tile: BlockTile) -> tuple[tuple[int, int], _Handle]:
         return key, self._submit(predict_block_tile, self.settings, scene, tile)
 
-    def result(self, key: Any, handle: Future) -> Any:
-        fn, args = self._calls.pop(handle)
+    def result(self, key: Any, handle: _Handle) -> Any:
+        """The tile's result; a task that raised is sent again up to ``retries`` times."""
+        future, fn, args = handle
         for attempt in range(self.retries + 1):
+            if attempt:
+                future = self._pool.submit(fn, *args)
             try:
-                return handle.result()
+                return future.result()
             except BrokenProcessPool as exc:
                 self.failed.append(key)
                 raise TileError(f"tile {key} failed: a worker process died ({exc}); the pool is closed") from exc
             except Exception as exc:  # noqa: BLE001 - any worker-side failure becomes a typed, named error
-                if attempt == self.retries:
-                    self.failed.append(key)
-                    raise TileError(f"tile {key} failed in a worker process after {self.retries} retries: "
-                                    f"{type(exc).__name__}: {exc}") from exc
-                handle = self._pool.submit(fn, *args)
-        raise AssertionError("unreachable")  # pragma: no cover
+                error = exc
+        self.failed.append(key)
+        raise TileError(f"tile {key} failed in a worker process after {self.retries} retries: "
+                        f"{type(error).__name__}: {error}") from error
 
-    def result_blocks(self, handle: tuple[tuple[int, int], Future]) -> Any:
+    def result_blocks(self, handle: tuple[tuple[int, int], _Handle]) -> Any:
         return self.result(handle[0], handle[1])
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
-        self._calls.clear()
 
     def __enter__(self) -> ProcessTiles:
         return self
