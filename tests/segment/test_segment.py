@@ -162,7 +162,8 @@ def test_process_engine_matches_local_and_reports_failed_tiles(tmp_path, survey,
     monkeypatch.setenv("OMP_NUM_THREADS", "2")
     local = segment_file(path, tmp_path / "local.las", seg=seg, tile_windows=4)
     with ProcessTiles(seg, workers=2) as engine:
-        many = segment_file(path, tmp_path / "proc.las", seg=seg, tile_windows=4, engine=engine)
+        # the engine's own tile size (16 windows), and the output written while the tiles are labelled
+        many = segment_file(path, tmp_path / "proc.las", seg=seg, engine=engine)
         assert many["engine"] == "processes" and engine.settings["threads"] == 1
         # the workers' OpenMP runtimes started single-threaded (torch-aot's kernels read only that);
         # this process's environment is as it was
@@ -170,13 +171,36 @@ def test_process_engine_matches_local_and_reports_failed_tiles(tmp_path, survey,
         assert os.environ["OMP_NUM_THREADS"] == "2"
         engine.settings = {**engine.settings, "model": str(tmp_path / "gone.safetensors")}  # every task fails
         with pytest.raises(TileError, match="tile 0 failed in a worker process after 1 retries: .*gone.safetensors"):
-            segment_file(path, tmp_path / "bad.las", seg=seg, tile_windows=4, engine=engine)
+            segment_file(path, tmp_path / "bad.las", seg=seg, engine=engine)
         assert engine.failed == [0]
     a, b = io.read(tmp_path / "local.las"), io.read(tmp_path / "proc.las")
     assert np.array_equal(a.fields["label"], b.fields["label"]) and local["accuracy"] == many["accuracy"]
     assert not (tmp_path / "bad.las").exists() and not (tmp_path / "bad.las.json").exists()
     with pytest.raises(ParameterError, match="workers"):
         ProcessTiles(seg, workers=0)
+
+
+def test_labels_are_final_in_order_and_a_waiting_writer_learns_of_a_failure():
+    import threading
+
+    from lidarinspect.segment.files import _Labels
+
+    labels = _Labels()
+    labels.put(np.arange(5, 10), np.full(5, 3, np.uint8))
+    labels.finish(0)  # points 0..4 not labelled yet: nothing is final
+    got: list = []
+    reader = threading.Thread(target=lambda: got.append(labels.wait(0, 10)))
+    reader.start()
+    reader.join(0.2)
+    assert reader.is_alive()  # still waiting for points 0..4
+    labels.put(np.arange(5), np.full(5, 1, np.uint8))
+    labels.finish(10)
+    reader.join(5)
+    assert got[0].tolist() == [1] * 5 + [3] * 5
+    labels.put(np.arange(70_000, 70_001), np.ones(1, np.uint8))  # grows the array: final labels kept
+    assert labels.wait(0, 10).tolist() == got[0].tolist()
+    labels.finish(0, closed=True)  # labelling failed: a writer waiting for more gets None, not a hang
+    assert labels.wait(10, 20) is None
 
 
 def test_segment_command_runs_the_process_engine(tmp_path, survey):

@@ -79,13 +79,16 @@ def segment(
                                               "of each stretch of track (1 from 2 cm up, 2 at 1.6 cm, 3 at 1-1.2 cm).")] = "auto",
     knn: Annotated[str, typer.Option(help="kNN search of the torch and torch-aot backends: kdtree (a KD-tree per "
                                      "sample, the faster) or torch (the model's own torch.topk).")] = "kdtree",
+    kernels: Annotated[str, typer.Option(help="How the torch backend runs RobotNet's per-rank loops: numba (fused "
+                                         "loops, the faster, same labels) or torch (PyTorch's kernels).")] = "numba",
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
     if stream is not None:
         if frame_stride not in ("1", "auto"):
             raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
-        _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta, knn)
+        _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta, knn,
+                kernels)
         return
     if not inputs:
         raise ParameterError("give at least one input file (or --stream SOURCE)")
@@ -102,7 +105,7 @@ def segment(
         raise ParameterError(f"--workers must be >= 1, got {workers}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
                     tta=tta, block_stride=parse_block_stride(block_stride),
-                    frame_stride=parse_frame_stride(frame_stride), knn=knn)
+                    frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":
@@ -192,7 +195,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
             threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False,
-            knn: str = "kdtree") -> None:
+            knn: str = "kdtree", kernels: str = "numba") -> None:
     import json
 
     from rich.console import Console
@@ -203,7 +206,7 @@ def _stream(source: str, out: Path | None, model: str, backend: str, batch_size:
     if out is None or out.suffix.lower() not in (".las", ".laz"):
         raise ParameterError("--stream writes a LAS or LAZ file: give -o OUT.las or OUT.laz")
     seg = Segmenter(model=model, scene="catenary", backend=backend, batch_size=batch_size, seed=seed, threads=threads,
-                    tta=tta, knn=knn)
+                    tta=tta, knn=knn, kernels=kernels)
     summary = stream_to_file(open_source(source, realtime=realtime, speed=speed), out, seg, emit_every)
     lat = summary["latency_ms"]
     Console(highlight=False).print(

@@ -11,6 +11,7 @@ Imports ``models`` and ``core`` only.
 from .backends import (
     ALIASES,
     BACKENDS,
+    KERNELS,
     KNN_BACKENDS,
     KNN_SEARCHES,
     Backend,
@@ -19,4 +20,4 @@ from .backends import (
     make_backend,
 )
 
-__all__ = ["ALIASES", "BACKENDS", "KNN_BACKENDS", "KNN_SEARCHES", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]
+__all__ = ["ALIASES", "BACKENDS", "KERNELS", "KNN_BACKENDS", "KNN_SEARCHES", "Backend", "CompiledBackend", "TorchBackend", "make_backend"]

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..core.errors import MissingTool, ParameterError
 
-__all__ = ["BACKENDS", "ALIASES", "KNN_SEARCHES", "KNN_BACKENDS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
+__all__ = ["BACKENDS", "ALIASES", "KNN_SEARCHES", "KNN_BACKENDS", "KERNELS", "Backend", "TorchBackend", "CompiledBackend", "make_backend"]
 
 #: the backend names :func:`make_backend` knows
 BACKENDS = ("torch", "torch-compile", "torch-aot", "onnxruntime", "openvino", "openvino-bf16", "tvm", "auto")
@@ -23,6 +23,8 @@ ALIASES = {"compile": "torch-compile"}
 #: the kNN searches of the backends that take a ``knn`` option, and those backends
 KNN_SEARCHES = ("torch", "kdtree")
 KNN_BACKENDS = ("torch", "torch-aot")
+#: how eager PyTorch (backend ``torch``) runs RobotNet's per-rank loops (:mod:`lidarinspect.models._fused`)
+KERNELS = ("torch", "numba")
 
 
 class Backend(Protocol):
@@ -42,20 +44,30 @@ class TorchBackend:
     search, ``torch.topk``: eager PyTorch as it is, the reference of every parity check) or
     ``"kdtree"`` (a KD-tree per sample, :mod:`lidarinspect.models.host_knn`: ~2× faster with one
     torch thread, exact distances, equal distances lower index first; what ``segment`` uses).
+    ``kernels``: how RobotNet's per-rank loops (neighbour aggregation, depthwise windows) run:
+    ``"torch"`` (PyTorch's kernels, eager as it is) or ``"numba"`` (each loop one fused Numba
+    loop, :mod:`lidarinspect.models._fused`: the same arithmetic in the same order, bit-identical
+    outputs, ~10 % less time per ``segment`` batch; what ``segment`` uses).
     """
 
     name = "torch"
 
     def __init__(self, model: Any, device: str = "cpu", threads: int | None = None, distinct: bool = True,
-                 knn: str = "torch") -> None:
+                 knn: str = "torch", kernels: str = "torch") -> None:
         import torch
 
+        from ..models import _fused
         from ..models.host_knn import kdtree_rows
         from ..models.segments import forward_distinct
 
         if knn not in KNN_SEARCHES:
             raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
-        self.knn = knn
+        if kernels not in KERNELS:
+            raise ParameterError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
+        self.knn, self.kernels = knn, kernels
+        self._fused_kernels = _fused.fused_kernels
+        with self._fused():  # compiles (or loads) the kernels now; a missing Numba says so here
+            pass
         self._search = kdtree_rows if knn == "kdtree" else None
         self._forward_distinct = forward_distinct
         if threads is not None:
@@ -71,11 +83,14 @@ class TorchBackend:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
         if batch.ndim != 3:
             raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
-        with self._torch.inference_mode():
+        with self._torch.inference_mode(), self._fused():
             points = self._torch.from_numpy(batch).to(self.device)
             out = (self._forward_distinct(self.model, points, search=self._search) if self.distinct
                    else self.model(points))
         return out.float().cpu().numpy()
+
+    def _fused(self) -> Any:
+        return self._fused_kernels(self.kernels == "numba")
 
     def warmup(self, shape: tuple[int, int, int]) -> None:
         """Run one batch of ``shape`` (B, N, C) so the first real batch pays no set-up cost."""

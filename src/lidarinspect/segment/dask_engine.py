@@ -30,6 +30,8 @@ class DaskTiles:
     ``scheduler`` address is given); use as a context manager to shut the cluster down."""
 
     name = "dask"
+    #: frame windows per tile (as the process engine: small enough to share out among the workers)
+    tile_windows = 16
 
     def __init__(self, seg: Segmenter, scheduler: str | None = None, workers: int = 2, retries: int = 2,
                  scene: str = "catenary") -> None:

@@ -21,7 +21,7 @@ import numpy as np
 from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
-from ..deploy import ALIASES, BACKENDS, KNN_BACKENDS, KNN_SEARCHES, make_backend
+from ..deploy import ALIASES, BACKENDS, KERNELS, KNN_BACKENDS, KNN_SEARCHES, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..preprocess.features import mirror_x, model_features
 from ._plan import SamplingPlan, check_frame_stride
@@ -96,12 +96,16 @@ class Segmenter:
             process and Dask engines has) or ``"torch"`` (the model's own search). The two differ
             only in the order of points at exactly equal distances and in float32 near-ties
             (``benchmarks/knn_bench.py``).
+        kernels: how the ``torch`` backend runs RobotNet's per-rank loops: ``"numba"`` (the
+            default: each loop one fused Numba loop, the same arithmetic, bit-identical labels,
+            ~14 % less time per batch; :mod:`lidarinspect.models._fused`) or ``"torch"``
+            (PyTorch's kernels). Other backends are not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int | str = "auto", knn: str = "kdtree") -> None:
+                 frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "numba") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -110,7 +114,9 @@ class Segmenter:
             raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
         if knn not in KNN_SEARCHES:
             raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
-        self.knn = knn
+        if kernels not in KERNELS:
+            raise ParameterError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
+        self.knn, self.kernels = knn, kernels
         if not frame_spacing > 0:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
@@ -135,6 +141,8 @@ class Segmenter:
             ckpt = resolve_checkpoint(spec)
             name = ALIASES.get(self.backend_name, self.backend_name)
             knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
+            if name == "torch":
+                knn["kernels"] = self.kernels
             backend = make_backend(name, ckpt.build_model(), threads=self.threads, **knn)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride))

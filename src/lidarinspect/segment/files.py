@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,18 +43,35 @@ _CHUNKED_OUT = (".las", ".laz")
 
 
 class _Labels:
-    """A growable uint8 array of one label per input point."""
+    """A growable uint8 array of one label per input point, and how far it is final: every point
+    before :attr:`final` has its label (a writer in another thread may wait for that)."""
 
     def __init__(self) -> None:
         self.data = np.full(1 << 16, IGNORE, dtype=np.uint8)
+        self.final = 0
+        self.closed = False
+        self.changed = threading.Condition()
 
     def put(self, index: np.ndarray, labels: np.ndarray) -> None:
         need = int(index.max()) + 1 if len(index) else 0
-        if need > len(self.data):
-            grown = np.full(max(need, 2 * len(self.data)), IGNORE, dtype=np.uint8)
-            grown[: len(self.data)] = self.data
-            self.data = grown
-        self.data[index] = labels
+        with self.changed:
+            if need > len(self.data):
+                grown = np.full(max(need, 2 * len(self.data)), IGNORE, dtype=np.uint8)
+                grown[: len(self.data)] = self.data
+                self.data = grown
+            self.data[index] = labels
+
+    def finish(self, upto: int, closed: bool = False) -> None:
+        """Every point before ``upto`` is labelled (``closed``: labelling has ended, or failed)."""
+        with self.changed:
+            self.final, self.closed = max(self.final, upto), self.closed or closed
+            self.changed.notify_all()
+
+    def wait(self, start: int, stop: int) -> np.ndarray | None:
+        """The labels of points ``start:stop`` once final (None: labelling ended before)."""
+        with self.changed:
+            self.changed.wait_for(lambda: self.final >= stop or self.closed)
+            return self.data[start:stop].copy() if self.final >= stop else None
 
 
 def _keep(cloud: PointCloud, names: set[str]) -> dict[str, np.ndarray]:
@@ -64,6 +82,8 @@ class LocalTiles:
     """Runs each tile at once in this process (the default engine)."""
 
     name = "local"
+    #: frame windows per tile along the track (engines with workers take smaller tiles, to share them out)
+    tile_windows = 64
 
     def __init__(self, seg: Segmenter) -> None:
         self.seg = seg
@@ -78,13 +98,15 @@ class LocalTiles:
 
 def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64,
                  on_points: Callable[[int], None] | None = None, engine: Any = None,
-                 ) -> tuple[np.ndarray, dict[str, float], int]:
+                 labels: _Labels | None = None) -> tuple[np.ndarray, dict[str, float], int]:
     """Labels (one per point, input order) of a catenary survey given as an iterable of chunks.
 
     Returns (labels (n,) uint8, seconds by stage, samples). The labels do not depend on the
     chunk size, the tile order or the engine: tiles, windows and samples are functions of the
     frames alone. ``engine``: :class:`LocalTiles` (default) or a Dask engine
     (:mod:`lidarinspect.segment.dask_engine`), whose ``submit`` may return a future.
+    ``labels``: where the labels go, with how far they are final as tiles come back (a writer
+    thread may follow it); always closed on return, also on failure.
     """
     ckpt, _backend, plan = seg.load(scene)
     if plan.kind != "windows":
@@ -93,7 +115,15 @@ def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64
         raise ParameterError(f"tile_windows must be >= 1, got {tile_windows}")
     engine = engine or LocalTiles(seg)
     need = {*plan.features, "frame"} - {"xyz", "room_xyz"}
-    labels = _Labels()
+    labels = labels if labels is not None else _Labels()
+    try:
+        return _label_tiles(chunks, seg, plan, tile_windows, on_points, engine, labels, need)
+    finally:
+        labels.finish(0, closed=True)
+
+
+def _label_tiles(chunks: Any, seg: Segmenter, plan: Any, tile_windows: int, on_points: Any, engine: Any,
+                 labels: _Labels, need: set[str]) -> tuple[np.ndarray, dict[str, float], int]:
     tiles: dict[int, list[tuple[np.ndarray, PointCloud]]] = {}
     pending: list[tuple[int, np.ndarray, Any]] = []
     seconds = {"prepare": 0.0, "model": 0.0, "fuse": 0.0}
@@ -106,6 +136,10 @@ def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64
         samples += count
         for k, v in secs.items():
             seconds[k] += v
+        # final: every point before the first one of a tile not yet back, or not yet read
+        waiting = [int(p[1].min()) for p in pending if len(p[1])]
+        waiting += [int(part[0].min()) for parts in tiles.values() for part in parts if len(part[0])]
+        labels.finish(min([start, *waiting]))
 
     def run(key: int) -> None:
         parts = tiles.pop(key)
@@ -145,6 +179,7 @@ def label_stream(chunks: Any, seg: Segmenter, scene: str, tile_windows: int = 64
         run(key)
     while pending:
         collect(*pending.pop(0))
+    labels.finish(start)
     return labels.data[:start].copy(), seconds, samples
 
 
@@ -178,13 +213,16 @@ def _output_path(src: Path, out: Path | None, fmt: str | None, many: bool) -> Pa
 
 def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *, seg: Segmenter | None = None,
                  scene: str | None = None, format: str | None = None, chunk_size: int = 1_000_000,
-                 tile_windows: int = 64, tile_blocks: int = 16, many: bool = False, on_points: Callable[[int], None] | None = None,
+                 tile_windows: int | None = None, tile_blocks: int = 16, many: bool = False, on_points: Callable[[int], None] | None = None,
                  engine: Any = None) -> dict[str, Any]:
     """Label every point of ``src`` and write ``out`` (+ ``out``.json summary); returns the summary.
 
-    Catenary surveys are cut into tiles of ``tile_windows`` frame windows along the track,
-    buildings into x-y tiles of ``tile_blocks`` × ``tile_blocks`` blocks (spilled to a temporary
-    folder beside ``out``); neither changes the labels."""
+    Catenary surveys are cut into tiles of ``tile_windows`` frame windows along the track (None:
+    the engine's ``tile_windows``), buildings into x-y tiles of ``tile_blocks`` × ``tile_blocks``
+    blocks (spilled to a temporary folder beside ``out``); neither changes the labels. With an
+    engine whose tiles run in other processes, a LAS / LAZ output of a catenary survey is written
+    while the tiles are labelled, each chunk as soon as its labels are final (this process is
+    otherwise idle then); else after labelling."""
     src = Path(src)
     seg = seg or Segmenter()
     if chunk_size < 1:
@@ -199,7 +237,20 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     ckpt, backend, plan = seg.load(scene)
     truth_field = "label" if "label" in first.fields else None
     spacing = frame_spacing(seg._frames(first), first.xyz[:, 2]) if plan.kind == "windows" else None
-    if plan.kind == "windows":
+    tile_windows = tile_windows if tile_windows is not None else getattr(engine, "tile_windows", LocalTiles.tile_windows)
+    overlap = (plan.kind == "windows" and getattr(engine, "name", "local") != "local"
+               and dest.suffix.lower() in _CHUNKED_OUT)
+    writer = None
+    if overlap:
+        sink = _Labels()
+        writer = _Writer(src, dest, sink, ckpt.schema, chunk_size, truth_field)
+        try:
+            labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows,
+                                                 on_points, engine=engine, labels=sink)
+        except BaseException:
+            writer.join(quiet=True)  # the labelling error is the one to raise; no partial file is left
+            raise
+    elif plan.kind == "windows":
         labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows, on_points,
                                              engine=engine)
     else:
@@ -212,7 +263,7 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
         labels, secs, samples = label_xy_tiles(read, seg, scene, tile_blocks, on_points, workdir=dest.parent,
                                                engine=engine if getattr(engine, "name", "local") != "local" else None)
     t1 = time.perf_counter()
-    truth = _write(src, dest, labels, ckpt.schema, chunk_size, truth_field)
+    truth = writer.join() if writer is not None else _write(src, dest, labels, ckpt.schema, chunk_size, truth_field)
     t2 = time.perf_counter()
     summary = {
         "input": str(src), "output": str(dest), "points": int(len(labels)), "scene": scene,
@@ -231,16 +282,53 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     return summary
 
 
-def _write(src: Path, dest: Path, labels: np.ndarray, schema: ClassSchema, chunk_size: int,
+class _Writer:
+    """:func:`_write` in a thread, each chunk once its labels are final in ``labels``; if
+    labelling ends before every point is labelled (it failed), the partial file is dropped."""
+
+    def __init__(self, src: Path, dest: Path, labels: _Labels, schema: ClassSchema, chunk_size: int,
+                 truth_field: str | None) -> None:
+        self._result: Any = None
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                self._result = _write(src, dest, labels, schema, chunk_size, truth_field)
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller of join()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="segment-writer", daemon=True)
+        self._thread.start()
+
+    def join(self, quiet: bool = False) -> np.ndarray | None:
+        """The truth labels :func:`_write` returns; re-raises what the thread raised (``quiet``:
+        not :class:`_Unfinished`, the writer's side of a labelling failure)."""
+        self._thread.join()
+        if self._error is not None and not (quiet and isinstance(self._error, _Unfinished)):
+            raise self._error
+        return self._result
+
+
+class _Unfinished(Exception):
+    """Labelling ended before the writer's chunk was labelled (the labelling error is raised)."""
+
+
+def _write(src: Path, dest: Path, labels: np.ndarray | _Labels, schema: ClassSchema, chunk_size: int,
            truth_field: str | None) -> np.ndarray | None:
     """Write the input with ``label`` (and ASPRS classification) in a second streaming pass;
-    returns the input's own labels (the truth, if it had any)."""
+    returns the input's own labels (the truth, if it had any). ``labels``: all of them, or a
+    :class:`_Labels` still being filled (each chunk waits until its labels are final)."""
     truths: list[np.ndarray] = []
     start = 0
 
     def labelled(chunk: PointCloud) -> PointCloud:
         nonlocal start
-        lab = labels[start:start + len(chunk)]
+        if isinstance(labels, _Labels):
+            lab = labels.wait(start, start + len(chunk))
+            if lab is None:
+                raise _Unfinished(f"labelling stopped before point {start + len(chunk)}")
+        else:
+            lab = labels[start:start + len(chunk)]
         start += len(chunk)
         if truth_field is not None:
             truths.append(np.asarray(chunk.fields[truth_field]).astype(np.uint8))

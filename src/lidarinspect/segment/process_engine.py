@@ -71,6 +71,9 @@ class ProcessTiles:
     context manager so the workers are shut down."""
 
     name = "processes"
+    #: frame windows per tile: a quarter of the local engine's, so the workers share the survey's
+    #: tiles out evenly (the last one no longer keeps one worker busy while the others wait)
+    tile_windows = 16
 
     def __init__(self, seg: Segmenter, workers: int | None = None, retries: int = 1, scene: str = "catenary") -> None:
         workers = default_workers() if workers is None else workers

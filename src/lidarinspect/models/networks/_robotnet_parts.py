@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .. import _fused
 from ..ops import gather
 from ..segments import Segments
 from ._rank_grad import dense_window, depthwise_window, rank_aggregate
@@ -141,6 +142,9 @@ def window_conv(conv: nn.Conv1d, x: torch.Tensor, idx: torch.Tensor) -> torch.Te
         return out + conv.bias if conv.bias is not None else out
     if _recording(x, conv.weight):
         out = depthwise_window(x, conv.weight[:, 0, :], idx)
+        return out + conv.bias if conv.bias is not None else out
+    if _plain_eager() and _fused.active(x):  # one fused loop (bit-identical to the one below)
+        out = _fused.depthwise_window(x, idx, conv.weight[:, 0, :])
         return out + conv.bias if conv.bias is not None else out
     ranks = rank_major(idx[..., :kk])
     out = gather(x, ranks[0]) * conv.weight[:, 0, 0]  # Σ_j w[c, j] · x[nbr_j, c]
@@ -324,6 +328,8 @@ class Block(nn.Module):
             return torch.cat([(pair[..., :width] * pair[..., width:]).sum(2), feats], -1)
         if _recording(neighbour, centre):  # training: the same loop, its backward written out
             return torch.cat([rank_aggregate(neighbour, centre, idx), feats], -1)
+        if _plain_eager() and _fused.active(neighbour, centre):  # the loop below as one fused loop
+            return torch.cat([_fused.rank_aggregate(neighbour, centre, idx), feats], -1)
         total = torch.zeros_like(moved[..., :width])
         ranks = rank_major(idx)
         for j in range(idx.shape[-1]):
