@@ -4,8 +4,9 @@
         [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm] [--threads 2]
 
 A backend NAME+kdtree (``torch+kdtree``, ``torch-aot+kdtree``) is that backend with its kNN rows from
-a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``; plain ``torch``
-is eager PyTorch as it is, the reference of every ratio and parity figure.
+a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``; ``+numba``
+(``torch+kdtree+numba``, what ``segment`` runs) adds the fused Numba loops (``models._fused``) to
+``torch``; plain ``torch`` is eager PyTorch as it is, the reference of every ratio and parity figure.
 
 RobotNet (the shipped robotnet-catenary: 8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
@@ -62,8 +63,9 @@ def main() -> None:
     backends = {}
     for name in args.backends.split(","):
         t0 = time.perf_counter()
-        base, _, knn = name.partition("+")  # e.g. torch+kdtree: the backend with the KD-tree kNN
-        be = make_backend(base, robotnet, threads=args.threads, **({"knn": knn} if knn else {}))
+        base, *extras = name.split("+")  # e.g. torch+kdtree+numba: the KD-tree kNN, the fused loops
+        options = {"kernels" if extra == "numba" else "knn": extra for extra in extras}
+        be = make_backend(base, robotnet, threads=args.threads, **options)
         be.warmup((1, args.points, 3))
         backends[name] = be
         extra = ""

@@ -1,7 +1,7 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--speed 1.0] [--dask] [--processes] [--knn kdtree,torch] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
+        [--speed 1.0] [--dask] [--processes] [--knn kdtree,torch] [--kernels numba,torch] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
@@ -109,12 +109,12 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 
 
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
-           frame_stride: int | str = "auto", knn: str = "kdtree") -> dict:
+           frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "auto") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
     seg = Segmenter(threads=None, backend="torch" if every_slot else backend, batch_size=batch,
-                    frame_stride=frame_stride if case != "stream" else "auto", knn=knn)
+                    frame_stride=frame_stride if case != "stream" else "auto", knn=knn, kernels=kernels)
     if every_slot:  # eager, but every slot of a topped-up sample evaluated (the form before distinct points)
         seg.load("building" if case == "building" else "catenary")[1].distinct = False
     t0 = time.perf_counter()
@@ -178,18 +178,21 @@ def main() -> None:
                    help="catenary files: auto (the default) or N, every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
     p.add_argument("--knn", default="kdtree", help="kNN search of the torch backends: kdtree (the default) or torch "
                    "(torch.topk, the model's own), or both, comma-separated (each a case of its own)")
-    p.add_argument("--child", nargs=9, help=argparse.SUPPRESS)
+    p.add_argument("--kernels", default="auto", help="how the torch backend runs RobotNet's per-rank loops: auto "
+                   "(the default: numba in the process engine's single-threaded workers, else torch), numba (fused), "
+                   "torch, or several, comma-separated (each a case of its own)")
+    p.add_argument("--child", nargs=10, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        case, path, out, engine, frames, backend, batch, stride, knn = args.child
+        case, path, out, engine, frames, backend, batch, stride, knn, kernels = args.child
         from lidarinspect.cli.segment_cmd import parse_frame_stride
 
         print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch),
-                                parse_frame_stride(stride), knn)))
+                                parse_frame_stride(stride), knn, kernels)))
         return
     paths = _prepare(args)
     sizes = [int(b) for b in args.batch_sizes.split(",")]
-    knns = args.knn.split(",")
+    knns = [(k, f) for k in args.knn.split(",") for f in args.kernels.split(",")]  # (knn, kernels) variants
     backends = args.backends.split(",")
     cases = [("catenary", paths["catenary"], "local", b, n, k) for b in backends for n in sizes for k in knns]
     cases += [("building", paths["building"], "local", b, n, knns[0]) for b in backends for n in sizes]
@@ -206,24 +209,27 @@ def main() -> None:
     repeats = [1 if c[0] in ("laz", "stream") else args.repeats for c in cases]
     runs: list[list[dict]] = [[] for _ in cases]
     for r in range(max(repeats)):  # cases take turns run by run, so a slow spell hits them all alike
-        for i, (case, path, engine, backend, batch, knn) in enumerate(cases):
+        for i, (case, path, engine, backend, batch, (knn, kernels)) in enumerate(cases):
             if r >= repeats[i]:
                 continue
-            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{r}.laz"
+            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{kernels}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
                                   str(out), engine, str(args.stream_frames), backend, str(batch),
-                                  str(args.frame_stride), knn],
+                                  str(args.frame_stride), knn, kernels],
                                  capture_output=True, text=True, check=False)
             if res.returncode:
                 print(res.stderr[-2000:], file=sys.stderr)
                 raise SystemExit(f"case {case} failed")
             runs[i].append(json.loads(res.stdout.strip().splitlines()[-1]))
     rows = []
-    for (case, _path, engine, backend, batch, knn), done in zip(cases, runs, strict=True):
+    many_knn = len({k for k, _ in knns}) > 1
+    many_kernels = len({f for _, f in knns}) > 1
+    for (case, _path, engine, backend, batch, (knn, kernels)), done in zip(cases, runs, strict=True):
         secs = statistics.median(r["seconds"] for r in done)
         pts = done[0]["points"]
         name = backend if len(sizes) == 1 else f"{backend} x{batch}"
-        name += f" knn={knn}" if len(knns) > 1 else ""
+        name += f" knn={knn}" if many_knn else ""
+        name += f" kernels={kernels}" if many_kernels else ""
         rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, name))
         print(f"{case:<9} {engine:<9} {name:<10} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in done):7.0f} MB"
@@ -243,7 +249,8 @@ def main() -> None:
             same = other[5][0]["labels_sha"] == local[5][0]["labels_sha"]
             print(f"{other[0]} vs local ({other[6]}): labels identical: {same}; "
                   f"speed ratio {other[0]}/local {local[3] / other[3]:.2f}")
-    print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km at {args.speed:g} m/s, frame stride {args.frame_stride}; building {args.rooms} rooms")
+    print(f"runs per case: {args.repeats} (laz, stream: 1); catenary survey {args.km} km at {args.speed:g} m/s, "
+          f"frame stride {args.frame_stride}; building {args.rooms} rooms; kNN {args.knn}; kernels {args.kernels}")
 
 
 if __name__ == "__main__":
