@@ -4,8 +4,7 @@ Eager PyTorch runs a block's neighbour aggregation as k = 16 rounds of four kern
 subtract, ReLU, multiply-add), each a pass over a (rows, 128) table; the depthwise window of
 a DP module as 3 gathers and 3 multiply-adds. Here each is one loop nest that reads every
 neighbour row once and keeps the sums in registers. The arithmetic is the loops', in the same
-order (the depthwise sum with the fused multiply-add PyTorch's addcmul uses, the aggregation
-without), so on this project's 2-core AMD EPYC the outputs were the eager ones bit for bit on
+order (each multiply-add fused, as PyTorch's vectorised addcmul computes it), so on this project's 2-core AMD EPYC the outputs were the eager ones bit for bit on
 every ``segment`` batch tried (the tests allow 1e-5, for other CPUs). Used only where :func:`fused_kernels` is active and the forward is
 plain eager inference on float32 CPU tensors; autograd, ``torch.export`` and the compilers
 keep the PyTorch forms.
@@ -62,41 +61,42 @@ def _kernels() -> dict[str, Any]:
             import numba
         except ImportError:
             raise MissingDependency("numba", "fast", "kernels='numba' (fused CPU loops)") from None
-        jit = numba.njit(cache=True, boundscheck=False, nogil=True)
+        # "contract": a·b + c as one fused multiply-add, as PyTorch's vectorised addcmul computes it
+        jit = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
         _JIT["aggregate"] = jit(_aggregate)
-        _JIT["depthwise"] = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})(_depthwise)
+        _JIT["depthwise"] = jit(_depthwise)
     return _JIT
 
 
 def _aggregate(neighbour: np.ndarray, centre: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     rows, k = idx.shape
     width = out.shape[1]
+    zero = np.float32(0.0)
+    acc = np.empty(width, dtype=np.float32)  # one point's sums, kept in registers / L1
     for i in range(rows):
-        for c in range(width):
-            out[i, c] = 0.0
+        acc[:] = zero
         for j in range(k):
             r = idx[i, j]
             for c in range(width):
                 e = neighbour[r, c] - centre[i, c]
                 w = neighbour[r, width + c] - centre[i, width + c]
-                if e < 0.0:
-                    e = 0.0
-                if w < 0.0:
-                    w = 0.0
-                out[i, c] += e * w
+                e = zero if e < zero else e  # float32 throughout (a literal 0.0 would make these float64);
+                w = zero if w < zero else w  # NaN stays NaN, as in torch.relu
+                acc[c] += e * w
+        out[i, :] = acc
 
 
-def _depthwise(x: np.ndarray, idx: np.ndarray, weight: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     rows = idx.shape[0]
-    channels, taps = weight.shape
+    count, channels = taps.shape  # (K, C): tap j's weights contiguous over the channels
     for i in range(rows):
         r = idx[i, 0]
         for c in range(channels):
-            out[i, c] = x[r, c] * weight[c, 0]
-        for j in range(1, taps):
+            out[i, c] = x[r, c] * taps[0, c]
+        for j in range(1, count):
             r = idx[i, j]
             for c in range(channels):
-                out[i, c] += x[r, c] * weight[c, j]
+                out[i, c] += x[r, c] * taps[j, c]
 
 
 def _rows(values: torch.Tensor, idx: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -125,5 +125,6 @@ def depthwise_window(x: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor) -
     b, n, c = x.shape
     table, rows = _rows(x, idx[..., : weight.shape[1]])
     out = np.empty((b * n, c), dtype=np.float32)
-    _kernels()["depthwise"](table, rows, np.ascontiguousarray(weight.detach().numpy(), dtype=np.float32), out)
+    taps = np.ascontiguousarray(weight.detach().numpy().T, dtype=np.float32)  # (K, C)
+    _kernels()["depthwise"](table, rows, taps, out)
     return torch.from_numpy(out).reshape(b, n, c)
