@@ -145,6 +145,21 @@ def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
             "(benchmarks/density_bench.py)")
 
 
+#: points from which a survey on the local engine gets the hint to use --engine processes (its
+#: workers' ~2 s start is then a small share: the 16 km benchmark survey ran 1.5x faster that way)
+ENGINE_HINT_POINTS = 2_000_000
+
+
+def _engine_hint(summary: dict[str, Any], cores: int) -> str | None:
+    """A hint to use --engine processes for a large catenary survey labelled in this process."""
+    if summary.get("engine") != "local" or summary.get("scene") != "catenary" or cores < 2:
+        return None
+    if summary.get("points", 0) < ENGINE_HINT_POINTS or summary.get("backend") != "torch":
+        return None
+    return (f"note: --engine processes labels a survey this size faster on this machine's {cores} cores "
+            "(one single-threaded worker per core; the 16 km benchmark survey ran 1.5x faster on 2 cores)")
+
+
 def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, format: str | None, chunk_size: int,
          progress: bool, console: Any, tiles: Any) -> None:
     from rich.console import Console
@@ -184,9 +199,11 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
                     row.append("–" if iou is None else f"{100 * iou:.2f}")
                 table.add_row(*row)
             console.print(table)
-            hint = _slow_survey_hint(summary, seg.frame_stride)
-            if hint:
-                console.print(hint)
+            from ..segment.process_engine import default_workers
+
+            for hint in (_slow_survey_hint(summary, seg.frame_stride), _engine_hint(summary, default_workers())):
+                if hint:
+                    console.print(hint)
             line = (f"{summary['points']:,} points in {summary['seconds']['total']:.1f} s "
                     f"({summary['points_per_second']:,.0f} points/s); summary {summary['output']}.json")
             if acc:

@@ -101,8 +101,9 @@ class Segmenter:
             :mod:`lidarinspect.models._fused`), ``"torch"`` (PyTorch's kernels, which use every torch
             thread) or ``"auto"`` (the default: numba with one torch thread, as each worker of the
             process and Dask engines has, else torch). On the 16 km benchmark survey the process
-            engine ran 1.13× faster with numba, the local engine with two threads 0.91×
-            (``benchmarks/segment_bench.py --kernels numba,torch``). Other backends are not affected.
+            engine ran 1.30× faster with numba (median 46.95 against 60.99 s), the local engine
+            with two threads 0.91× (``benchmarks/segment_bench.py --kernels``). Other backends are
+            not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
