@@ -109,7 +109,7 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 
 
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
-           frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "auto") -> dict:
+           frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "numba") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
@@ -178,9 +178,8 @@ def main() -> None:
                    help="catenary files: auto (the default) or N, every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
     p.add_argument("--knn", default="kdtree", help="kNN search of the torch backends: kdtree (the default) or torch "
                    "(torch.topk, the model's own), or both, comma-separated (each a case of its own)")
-    p.add_argument("--kernels", default="auto", help="how the torch backend runs RobotNet's per-rank loops: auto "
-                   "(the default: numba in the process engine's single-threaded workers, else torch), numba (fused), "
-                   "torch, or several, comma-separated (each a case of its own)")
+    p.add_argument("--kernels", default="numba", help="how the torch backend runs RobotNet's per-rank loops: numba "
+                   "(fused, the default), torch, or both, comma-separated (each a case of its own)")
     p.add_argument("--child", nargs=10, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:

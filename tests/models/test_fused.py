@@ -66,23 +66,17 @@ def test_backend_with_fused_kernels_gives_eagers_labels():
     assert np.array_equal(fused.argmax(-1), eager.argmax(-1))
 
 
-def test_auto_kernels_are_numba_with_one_thread_only():
-    def kernels(**kw):
-        return Segmenter(scene="catenary", **kw).load("catenary")[1].kernels
-
-    threads = torch.get_num_threads()
-    try:
-        assert kernels(threads=1) == "numba" and kernels(threads=2) == "torch"
-        assert kernels(threads=2, kernels="numba") == "numba" and kernels(threads=1, kernels="torch") == "torch"
-    finally:
-        torch.set_num_threads(threads)
+def test_segment_runs_the_fused_loops_unless_told_otherwise():
+    assert Segmenter(scene="catenary").load("catenary")[1].kernels == "numba"
+    assert Segmenter(scene="catenary", kernels="torch").load("catenary")[1].kernels == "torch"
+    assert TorchBackend(create_model("robotnet", num_classes=8)).kernels == "torch"  # eager as it is: the reference
 
 
 def test_bad_kernels_are_refused_and_a_missing_numba_gives_the_install_hint(monkeypatch):
     model = create_model("robotnet", num_classes=8)
     with pytest.raises(ParameterError, match="kernels must be one of torch, numba"):
         TorchBackend(model, kernels="cuda")
-    with pytest.raises(ParameterError, match="kernels must be auto or one of"):
+    with pytest.raises(ParameterError, match="kernels must be one of"):
         Segmenter(kernels="fast")
     monkeypatch.setattr(_fused, "_JIT", {})
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba → ImportError

@@ -80,9 +80,7 @@ def segment(
     knn: Annotated[str, typer.Option(help="kNN search of the torch and torch-aot backends: kdtree (a KD-tree per "
                                      "sample, the faster) or torch (the model's own torch.topk).")] = "kdtree",
     kernels: Annotated[str, typer.Option(help="How the torch backend runs RobotNet's per-rank loops: numba (fused "
-                                         "single-threaded loops, same labels), torch (PyTorch's kernels, every "
-                                         "thread) or auto (numba with --threads 1 and in --engine processes / dask "
-                                         "workers, else torch).")] = "auto",
+                                         "loops, the faster, same labels) or torch (PyTorch's kernels).")] = "numba",
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")] = True,
 ) -> None:
     """Label every point of each input; writes the labelled cloud and OUT.json (per-class summary, timings)."""
@@ -214,7 +212,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
             threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False,
-            knn: str = "kdtree", kernels: str = "auto") -> None:
+            knn: str = "kdtree", kernels: str = "numba") -> None:
     import json
 
     from rich.console import Console

@@ -96,20 +96,19 @@ class Segmenter:
             process and Dask engines has) or ``"torch"`` (the model's own search). The two differ
             only in the order of points at exactly equal distances and in float32 near-ties
             (``benchmarks/knn_bench.py``).
-        kernels: how the ``torch`` backend runs RobotNet's per-rank loops: ``"numba"`` (each loop
-            one fused, single-threaded Numba loop, the same arithmetic, the same labels;
-            :mod:`lidarinspect.models._fused`), ``"torch"`` (PyTorch's kernels, which use every torch
-            thread) or ``"auto"`` (the default: numba with one torch thread, as each worker of the
-            process and Dask engines has, else torch). On the 16 km benchmark survey the process
-            engine ran 1.30× faster with numba (median 46.95 against 60.99 s), the local engine
-            with two threads 0.91× (``benchmarks/segment_bench.py --kernels``). Other backends are
-            not affected.
+        kernels: how the ``torch`` backend runs RobotNet's per-rank loops: ``"numba"`` (the
+            default: each loop one fused, single-threaded Numba loop, the same arithmetic, the
+            same labels; :mod:`lidarinspect.models._fused`) or ``"torch"`` (PyTorch's kernels, on
+            every torch thread). Per ``segment`` batch 1.28× faster with one torch thread (as each
+            worker of the process and Dask engines has) and 1.20× with two; on the 16 km benchmark
+            survey the process engine ran 1.30× faster (``benchmarks/segment_bench.py --kernels
+            numba,torch``). Other backends are not affected.
     """
 
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "auto") -> None:
+                 frame_stride: int | str = "auto", knn: str = "kdtree", kernels: str = "numba") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -118,8 +117,8 @@ class Segmenter:
             raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
         if knn not in KNN_SEARCHES:
             raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
-        if kernels != "auto" and kernels not in KERNELS:
-            raise ParameterError(f"kernels must be auto or one of {', '.join(KERNELS)}, got {kernels!r}")
+        if kernels not in KERNELS:
+            raise ParameterError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
         self.knn, self.kernels = knn, kernels
         if not frame_spacing > 0:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
@@ -146,7 +145,7 @@ class Segmenter:
             name = ALIASES.get(self.backend_name, self.backend_name)
             knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
             if name == "torch":
-                knn["kernels"] = self.kernels if self.kernels != "auto" else ("numba" if self.threads == 1 else "torch")
+                knn["kernels"] = self.kernels
             backend = make_backend(name, ckpt.build_model(), threads=self.threads, **knn)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride))
