@@ -144,7 +144,7 @@ def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
 
 
 #: points from which a survey on the local engine gets the hint to use --engine processes (its
-#: workers' ~2 s start is then a small share: the 16 km benchmark survey ran 1.5x faster that way)
+#: workers' ~2 s start is then a small share: the 16 km benchmark survey ran 1.37-1.50x faster that way)
 ENGINE_HINT_POINTS = 2_000_000
 
 
@@ -155,7 +155,7 @@ def _engine_hint(summary: dict[str, Any], cores: int) -> str | None:
     if summary.get("points", 0) < ENGINE_HINT_POINTS or summary.get("backend") != "torch":
         return None
     return (f"note: --engine processes labels a survey this size faster on this machine's {cores} cores "
-            "(one single-threaded worker per core; the 16 km benchmark survey ran 1.5x faster on 2 cores)")
+            "(one single-threaded worker per core; the 16 km benchmark survey ran 1.37-1.50x faster on 2 cores)")
 
 
 def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, format: str | None, chunk_size: int,
