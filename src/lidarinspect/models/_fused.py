@@ -26,10 +26,7 @@ import torch
 
 from ..core.errors import MissingDependency
 
-__all__ = ["KERNELS", "fused_kernels", "active", "rank_aggregate", "depthwise_window"]
-
-#: how the per-rank loops of eager inference run: PyTorch's kernels, or fused Numba loops
-KERNELS = ("torch", "numba")
+__all__ = ["fused_kernels", "active", "rank_aggregate", "depthwise_window"]
 
 _ACTIVE = ContextVar("fused_kernels", default=False)
 _JIT: dict[str, Any] = {}

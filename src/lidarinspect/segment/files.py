@@ -240,19 +240,16 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
     tile_windows = tile_windows if tile_windows is not None else getattr(engine, "tile_windows", LocalTiles.tile_windows)
     overlap = (plan.kind == "windows" and getattr(engine, "name", "local") != "local"
                and dest.suffix.lower() in _CHUNKED_OUT)
-    writer = None
-    if overlap:
-        sink = _Labels()
-        writer = _Writer(src, dest, sink, ckpt.schema, chunk_size, truth_field)
+    sink = _Labels() if overlap else None
+    writer = _Writer(src, dest, sink, ckpt.schema, chunk_size, truth_field) if sink is not None else None
+    if plan.kind == "windows":
         try:
             labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows,
                                                  on_points, engine=engine, labels=sink)
         except BaseException:
-            writer.join(quiet=True)  # the labelling error is the one to raise; no partial file is left
+            if writer is not None:
+                writer.join(quiet=True)  # the labelling error is the one to raise; no partial file is left
             raise
-    elif plan.kind == "windows":
-        labels, secs, samples = label_stream(itertools.chain([first], chunks), seg, scene, tile_windows, on_points,
-                                             engine=engine)
     else:
         passes = iter([itertools.chain([first], chunks)])  # the first pass reuses the open stream
 
