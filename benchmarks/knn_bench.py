@@ -1,6 +1,6 @@
 """RobotNet's kNN rows: ``torch.topk`` (``RobotNet.neighbours``) against a KD-tree per sample
-(``models.host_knn.kdtree_rows``), on the distinct points of real ``segment`` batches and on
-uniform samples of --points points; torch at 1 and 2 threads; the two take turns repeat by repeat.
+(``models.host_knn.kdtree_rows``) and the sweep (``models._sweep_knn.sweep_rows``), on the distinct points of real ``segment`` batches and on
+uniform samples of --points points; torch at 1 and 2 threads; the three take turns repeat by repeat.
 
     python benchmarks/knn_bench.py [--km 1] [--speed 0.4] [--batches 40] [--points 1000] [--repeats 7]
         [--work runs/segment_batches]
@@ -8,7 +8,7 @@ uniform samples of --points points; torch at 1 and 2 threads; the two take turns
 The batches are segment_batches_bench's (a --km survey simulated once under --work, cut as
 ``lidarinspect segment`` cuts it).
 
-Also prints how often the two agree: rows identical, and rows whose neighbour sets (the last rank
+Also prints how often each host search agrees with torch.topk: rows identical, and rows whose neighbour sets (the last rank
 aside) differ — apart from near-ties in float32, only points at exactly equal distances (common
 with LAS's quantised coordinates) may be ordered otherwise.
 """
@@ -43,6 +43,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--work", type=Path, default=Path("runs/segment_batches"))
     args = p.parse_args()
+    from lidarinspect.models._sweep_knn import sweep_rows
     from lidarinspect.models.host_knn import kdtree_rows
     from lidarinspect.models.pretrained import resolve_checkpoint
     from lidarinspect.models.segments import distinct_neighbours
@@ -56,27 +57,30 @@ def main() -> None:
     for threads in (1, 2):
         torch.set_num_threads(threads)
         for case, data in cases.items():
-            times: dict[str, list[float]] = {"torch.topk": [], "KD-tree": []}
+            times: dict[str, list[float]] = {"torch.topk": [], "KD-tree": [], "sweep": []}
             with torch.inference_mode():
                 for _ in range(args.repeats + 1):
-                    for name, search in (("torch.topk", None), ("KD-tree", kdtree_rows)):
+                    for name, search in (("torch.topk", None), ("KD-tree", kdtree_rows), ("sweep", sweep_rows)):
                         t0 = time.perf_counter()
                         for flat, w, bounds in data:
                             distinct_neighbours(model, flat, w, bounds, search)
                         times[name].append(1000 * (time.perf_counter() - t0) / len(data))
             med = {k: statistics.median(v[1:]) for k, v in times.items()}
             print(f"{case:<22} {threads} thread{'s' if threads > 1 else ' '}: torch.topk {med['torch.topk']:7.2f} ms, "
-                  f"KD-tree {med['KD-tree']:7.2f} ms per batch  (x{med['torch.topk'] / med['KD-tree']:.2f})")
-    same = differ = total = 0
-    with torch.inference_mode():
-        for flat, w, bounds in rows:
-            a = distinct_neighbours(model, flat, w, bounds).numpy()
-            b = distinct_neighbours(model, flat, w, bounds, kdtree_rows).numpy()
-            same += int((a == b).all(1).sum())
-            differ += sum(set(x[:-1]) != set(y[:-1]) for x, y in zip(a, b, strict=True))
-            total += len(a)
-    print(f"segment batches: {len(rows)} of 8 samples, {total:,} rows: {100 * same / total:.2f} % identical, "
-          f"{100 * differ / total:.2f} % with another neighbour set (last rank aside)")
+                  f"KD-tree {med['KD-tree']:7.2f} ms (x{med['torch.topk'] / med['KD-tree']:.2f}), "
+                  f"sweep {med['sweep']:7.2f} ms (x{med['torch.topk'] / med['sweep']:.2f}) per batch")
+    for name, search in (("KD-tree", kdtree_rows), ("sweep", sweep_rows)):
+        same = differ = total = 0
+        with torch.inference_mode():
+            for flat, w, bounds in rows:
+                a = distinct_neighbours(model, flat, w, bounds).numpy()
+                b = distinct_neighbours(model, flat, w, bounds, search).numpy()
+                same += int((a == b).all(1).sum())
+                differ += sum(set(x[:-1]) != set(y[:-1]) for x, y in zip(a, b, strict=True))
+                total += len(a)
+        print(f"segment batches, {name} vs torch.topk: {len(rows)} of 8 samples, {total:,} rows: "
+              f"{100 * same / total:.2f} % identical, {100 * differ / total:.2f} % with another neighbour set "
+              f"(last rank aside)")
 
 
 if __name__ == "__main__":

@@ -4,9 +4,12 @@
         [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm] [--threads 2]
 
 A backend NAME+kdtree (``torch+kdtree``, ``torch-aot+kdtree``) is that backend with its kNN rows from
-a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``; ``+numba``
-(``torch+kdtree+numba``, what ``segment`` runs) adds the fused Numba loops (``models._fused``) to
-``torch``; plain ``torch`` is eager PyTorch as it is, the reference of every ratio and parity figure.
+a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``, ``+sweep`` from
+the sweep along each sample's longest axis (``models._sweep_knn``); ``+numba``
+(``torch+kdtree+numba``) adds the fused Numba per-rank loops (``models._fused``) to ``torch``,
+``+fused`` (``torch+sweep+fused``, what ``segment`` runs on catenary windows) runs all the glue
+between the matrix products fused (``models._fused_net``); plain ``torch`` is eager PyTorch as it
+is, the reference of every ratio and parity figure.
 
 RobotNet (the shipped robotnet-catenary: 8 classes, xyz input) on each backend, and the baselines (PointNet, PointNet++ SSG /
 MSG, Lin et al.'s kNN model) on eager PyTorch, all in this one process, one after another at
@@ -64,7 +67,7 @@ def main() -> None:
     for name in args.backends.split(","):
         t0 = time.perf_counter()
         base, *extras = name.split("+")  # e.g. torch+kdtree+numba: the KD-tree kNN, the fused loops
-        options = {"kernels" if extra == "numba" else "knn": extra for extra in extras}
+        options = {"kernels" if extra in ("numba", "fused") else "knn": extra for extra in extras}
         be = make_backend(base, robotnet, threads=args.threads, **options)
         be.warmup((1, args.points, 3))
         backends[name] = be

@@ -66,15 +66,16 @@ def test_backend_with_fused_kernels_gives_eagers_labels():
     assert np.array_equal(fused.argmax(-1), eager.argmax(-1))
 
 
-def test_segment_runs_the_fused_loops_unless_told_otherwise():
-    assert Segmenter(scene="catenary").load("catenary")[1].kernels == "numba"
+def test_segment_runs_the_fused_network_unless_told_otherwise():
+    assert Segmenter(scene="catenary").load("catenary")[1].kernels == "fused"
+    assert Segmenter(scene="catenary", kernels="numba").load("catenary")[1].kernels == "numba"
     assert Segmenter(scene="catenary", kernels="torch").load("catenary")[1].kernels == "torch"
     assert TorchBackend(create_model("robotnet", num_classes=8)).kernels == "torch"  # eager as it is: the reference
 
 
 def test_bad_kernels_are_refused_and_a_missing_numba_gives_the_install_hint(monkeypatch):
     model = create_model("robotnet", num_classes=8)
-    with pytest.raises(ParameterError, match="kernels must be one of torch, numba"):
+    with pytest.raises(ParameterError, match="kernels must be one of torch, numba, fused"):
         TorchBackend(model, kernels="cuda")
     with pytest.raises(ParameterError, match="kernels must be one of"):
         Segmenter(kernels="fast")

@@ -21,10 +21,12 @@ BACKENDS = ("torch", "torch-compile", "torch-aot", "onnxruntime", "openvino", "o
 #: other names accepted for a backend
 ALIASES = {"compile": "torch-compile"}
 #: the kNN searches of the backends that take a ``knn`` option, and those backends
-KNN_SEARCHES = ("torch", "kdtree")
+KNN_SEARCHES = ("torch", "kdtree", "sweep")
 KNN_BACKENDS = ("torch", "torch-aot")
-#: how eager PyTorch (backend ``torch``) runs RobotNet's per-rank loops (:mod:`lidarinspect.models._fused`)
-KERNELS = ("torch", "numba")
+#: how eager PyTorch (backend ``torch``) runs RobotNet: PyTorch's kernels, the per-rank loops
+#: fused (:mod:`lidarinspect.models._fused`), or all the glue between the matrix products fused
+#: (:mod:`lidarinspect.models._fused_net`)
+KERNELS = ("torch", "numba", "fused")
 
 
 class Backend(Protocol):
@@ -43,11 +45,16 @@ class TorchBackend:
     ``knn``: where the kNN rows of those distinct points come from: ``"torch"`` (the model's own
     search, ``torch.topk``: eager PyTorch as it is, the reference of every parity check) or
     ``"kdtree"`` (a KD-tree per sample, :mod:`lidarinspect.models.host_knn`: ~2× faster with one
-    torch thread, exact distances, equal distances lower index first; what ``segment`` uses).
-    ``kernels``: how RobotNet's per-rank loops (neighbour aggregation, depthwise windows) run:
-    ``"torch"`` (PyTorch's kernels, eager as it is) or ``"numba"`` (each loop one fused Numba
-    loop, :mod:`lidarinspect.models._fused`: the same arithmetic in the same order, bit-identical
-    outputs on every ``segment`` batch tried, 1.20–1.28× faster per batch; what ``segment`` uses).
+    torch thread, exact distances, equal distances lower index first; what ``segment`` uses for
+    building blocks) or ``"sweep"`` (:mod:`lidarinspect.models._sweep_knn`: the same rows by a
+    sweep along each sample's longest axis, ~3× faster than the KD-tree on catenary windows,
+    whose points lie along the track, slower on a building block's floors; ``segment``'s choice
+    for catenary windows). ``kernels``: how RobotNet runs: ``"torch"`` (PyTorch's kernels, eager as
+    it is), ``"numba"`` (its per-rank loops as fused Numba loops, :mod:`lidarinspect.models._fused`:
+    the same arithmetic in the same order, bit-identical outputs on every ``segment`` batch tried,
+    1.20–1.28× faster per batch) or ``"fused"`` (every step between two matrix products one Numba
+    loop, :mod:`lidarinspect.models._fused_net`: outputs within float32 rounding of eager's;
+    what ``segment`` uses). Models other than RobotNet run as they are whatever ``kernels`` says.
     """
 
     name = "torch"
@@ -57,6 +64,8 @@ class TorchBackend:
         import torch
 
         from ..models import _fused
+        from ..models._fused_net import FusedRobotNet
+        from ..models._sweep_knn import sweep_rows
         from ..models.host_knn import kdtree_rows
         from ..models.segments import forward_distinct
 
@@ -68,7 +77,9 @@ class TorchBackend:
         self._fused_kernels = _fused.fused_kernels  # (imported here: deploy loads no torch until a backend is built)
         with self._fused():  # compiles (or loads) the kernels now; a missing Numba says so here
             pass
-        self._search = kdtree_rows if knn == "kdtree" else None
+        self._search = {"kdtree": kdtree_rows, "sweep": sweep_rows}.get(knn)
+        if knn == "sweep":
+            sweep_rows(np.zeros((1, 3), np.float32), np.array([0, 1]), 1)  # compiles (or loads) the sweep now
         self._forward_distinct = forward_distinct
         if threads is not None:
             if threads < 1:
@@ -78,6 +89,8 @@ class TorchBackend:
         self.device = device
         self.model = model.to(device).eval()
         self.distinct = bool(distinct)
+        fusable = kernels == "fused" and device == "cpu" and self.distinct and FusedRobotNet.supports(self.model)
+        self._network = FusedRobotNet(self.model) if fusable else None
 
     def __call__(self, batch: np.ndarray) -> np.ndarray:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
@@ -85,8 +98,8 @@ class TorchBackend:
             raise ParameterError(f"a batch must be (B, N, C), got shape {batch.shape}")
         with self._torch.inference_mode(), self._fused():
             points = self._torch.from_numpy(batch).to(self.device)
-            out = (self._forward_distinct(self.model, points, search=self._search) if self.distinct
-                   else self.model(points))
+            out = (self._forward_distinct(self.model, points, network=self._network, search=self._search)
+                   if self.distinct else self.model(points))
         return out.float().cpu().numpy()
 
     def _fused(self) -> Any:

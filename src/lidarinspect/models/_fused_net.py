@@ -1,0 +1,342 @@
+"""RobotNet's whole inference forward with the glue between its matrix products fused (Numba).
+
+Eager RobotNet runs ~28 dense matrix products and, around them, some 300 small PyTorch kernels
+(gathers, pads, concatenations, biases, ReLUs, poolings, sigmoids, per-rank sums), each a pass over
+a (points, channels) table plus a dispatch. At 1 × 1000 points the products are a fraction of the
+time (``benchmarks/robotnet_bound.py``). :class:`FusedRobotNet` keeps every matrix product in
+PyTorch (the same ``F.linear`` calls on the same operands as eager) and runs what lies between
+two of them as one Numba loop nest: a block's neighbour table and aggregation with the
+concatenation, a DP module's depthwise window with its bias and ReLU, a dense window's
+gather-sum with its bias and ReLU, a whole attention module (C_attention's pooling per sample,
+its two-layer MLP and sigmoid, S_attention's channel pooling, kernel-7 window and sigmoid, both
+products), the global max with the jump connections.
+
+Same function and weights: the per-element arithmetic is eager's in eager's order, except the
+sums inside the tiny attention products, the channel mean and the sigmoids' ``exp`` (last-bit
+differences; the tests bound the outputs against eager PyTorch at 1e-4, the parity tolerance of
+every backend). Inference only (no autograd), float32, CPU, one row of samples laid end to end
+(:mod:`.segments`), which is how every backend runs RobotNet
+(:func:`.segments.forward_distinct`). The weights are read when the network is built and again
+whenever a parameter changes.
+
+Shapes: points (1, M, C_in), idx (1, M, k), ``segments`` of S samples → (1, M, classes) log-probs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..core.errors import MissingDependency, ParameterError
+from .segments import Segments
+
+__all__ = ["FusedRobotNet"]
+
+_JIT: dict[str, Any] = {}
+
+
+def _kernels() -> dict[str, Any]:
+    if not _JIT:
+        try:
+            import numba
+        except ImportError:
+            raise MissingDependency("numba", "fast", "kernels='fused' (fused CPU network)") from None
+        # "contract" where eager computes a fused multiply-add (addcmul, the depthwise taps);
+        # plain IEEE arithmetic where it multiplies and adds in separate kernels
+        fma = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
+        plain = numba.njit(cache=True, boundscheck=False, nogil=True)
+        _JIT["aggregate"] = fma(_aggregate)
+        _JIT["depthwise"] = fma(_depthwise)
+        _JIT["window_sum"] = plain(_window_sum)
+        _JIT["attention"] = plain(_attention)
+        _JIT["head"] = plain(_head)
+    return _JIT
+
+
+def _aggregate(moved: np.ndarray, fpart: np.ndarray, bias_d: np.ndarray, idx: np.ndarray, feats: np.ndarray,
+               table: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = [Σ_j ReLU(n_j − c_i)[:W] · ReLU(n_j − c_i)[W:]; feats]`` (Block.aggregate) with the
+    neighbour side n = moved + [fpart; 0] and the centre side c = moved − [0; b_d]. Rows are taken
+    as 1-D views (``table[r]``): the index of a row read from ``idx`` is then checked once, not
+    per channel, and the channel loops vectorise."""
+    rows, k = idx.shape
+    width = fpart.shape[1]
+    cin = feats.shape[1]
+    zero = np.float32(0.0)
+    for r in range(rows):
+        t, m, f = table[r], moved[r], fpart[r]
+        for c in range(width):
+            t[c] = m[c] + f[c]
+            t[width + c] = m[width + c] + zero
+    acc = np.empty(width, dtype=np.float32)
+    cen = np.empty(2 * width, dtype=np.float32)
+    for i in range(rows):
+        m = moved[i]
+        for c in range(width):
+            cen[c] = m[c] - zero
+            cen[width + c] = m[width + c] - bias_d[c]
+        acc[:] = zero
+        for j in range(k):
+            t = table[idx[i, j]]
+            for c in range(width):
+                e = t[c] - cen[c]
+                w = t[width + c] - cen[width + c]
+                e = zero if e < zero else e
+                w = zero if w < zero else w
+                acc[c] += e * w
+        o, f = out[i], feats[i]
+        for c in range(width):
+            o[c] = acc[c]
+        for c in range(cin):
+            o[width + c] = f[c]
+
+
+def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, bias: np.ndarray,
+               out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """ReLU(Σ_j taps[j, c] · x[nbr_j, c] + bias[c]): a depthwise window (multiplier 1; a wider
+    one runs on its input channels repeated, as eager does). Shapes: taps (K, C), bias (C,)."""
+    rows = idx.shape[0]
+    count, channels = taps.shape
+    zero = np.float32(0.0)
+    acc = np.empty(channels, dtype=np.float32)
+    for i in range(rows):
+        xr = x[idx[i, 0]]
+        t = taps[0]
+        for c in range(channels):
+            acc[c] = xr[c] * t[c]
+        for j in range(1, count):
+            xr = x[idx[i, j]]
+            t = taps[j]
+            for c in range(channels):
+                acc[c] += xr[c] * t[c]
+        o = out[i]
+        for c in range(channels):
+            v = acc[c] + bias[c]
+            o[c] = zero if v < zero else v
+
+
+def _window_sum(taps: np.ndarray, idx: np.ndarray, bias: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """ReLU(Σ_j taps[nbr_j, j] + bias): a dense window convolution after its matrix product,
+    ``taps`` (M, K, C_out) the K taps' outputs of every point."""
+    rows = idx.shape[0]
+    count, c_out = taps.shape[1], taps.shape[2]
+    zero = np.float32(0.0)
+    acc = np.empty(c_out, dtype=np.float32)
+    for i in range(rows):
+        t = taps[idx[i, 0], 0]
+        for c in range(c_out):
+            acc[c] = t[c]
+        for j in range(1, count):
+            t = taps[idx[i, j], j]
+            for c in range(c_out):
+                acc[c] += t[c]
+        o = out[i]
+        for c in range(c_out):
+            v = acc[c] + bias[c]
+            o[c] = zero if v < zero else v
+
+
+def _attention(x: np.ndarray, idx: np.ndarray, seg: np.ndarray, weight: np.ndarray, total: np.ndarray,
+               c0: np.ndarray, c1: np.ndarray, spatial: np.ndarray, pooled: np.ndarray,
+               out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The attention module (C_attention then S_attention, eqs. 1–4) on a row of samples."""
+    rows, channels = x.shape
+    samples = total.shape[0]
+    hidden = c0.shape[0]
+    zero, one = np.float32(0.0), np.float32(1.0)
+    sums = np.zeros((samples, channels), dtype=np.float32)
+    peak = np.full((samples, channels), -np.inf, dtype=np.float32)
+    for i in range(rows):
+        s = seg[i]
+        for c in range(channels):
+            v = x[i, c]
+            sums[s, c] += v * weight[i]
+            if v > peak[s, c]:
+                peak[s, c] = v
+    gate = np.empty((samples, channels), dtype=np.float32)
+    mid = np.empty(hidden, dtype=np.float32)
+    for s in range(samples):
+        for c in range(channels):
+            sums[s, c] = sums[s, c] / total[s]
+        for c in range(channels):
+            gate[s, c] = zero
+        for branch in range(2):
+            pool = sums if branch == 0 else peak
+            for h in range(hidden):
+                a = zero
+                for c in range(channels):
+                    a += c0[h, c] * pool[s, c]
+                mid[h] = zero if a < zero else a
+            for c in range(channels):
+                a = zero
+                for h in range(hidden):
+                    a += c1[c, h] * mid[h]
+                gate[s, c] += a
+        for c in range(channels):
+            gate[s, c] = one / (one + np.exp(-gate[s, c]))
+    inv = np.float32(channels)
+    for i in range(rows):
+        s = seg[i]
+        top = -np.inf
+        mean = zero
+        for c in range(channels):
+            v = gate[s, c] * x[i, c]
+            out[i, c] = v
+            if v > top:
+                top = v
+            mean += v
+        pooled[i, 0] = top
+        pooled[i, 1] = mean / inv
+    count = spatial.shape[0]  # (K, 2): tap j's weights for [max; mean]
+    for i in range(rows):
+        a = zero
+        for j in range(count):
+            r = idx[i, j]
+            a += spatial[j, 0] * pooled[r, 0] + spatial[j, 1] * pooled[r, 1]
+        g = one / (one + np.exp(-a))
+        for c in range(channels):
+            out[i, c] = g * out[i, c]
+
+
+def _head(per_point: np.ndarray, a1: np.ndarray, a2: np.ndarray, a3: np.ndarray, seg: np.ndarray,
+          samples: int, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = [max over the sample of per_point; a1 + a2 + a3]`` (the global feature and the jumps)."""
+    rows, width = per_point.shape
+    peak = np.full((samples, width), -np.inf, dtype=np.float32)
+    for i in range(rows):
+        s = seg[i]
+        for c in range(width):
+            if per_point[i, c] > peak[s, c]:
+                peak[s, c] = per_point[i, c]
+    for i in range(rows):
+        s = seg[i]
+        for c in range(width):
+            out[i, c] = peak[s, c]
+            out[i, width + c] = (a1[i, c] + a2[i, c]) + a3[i, c]
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().contiguous().numpy()
+
+
+class _Weights:
+    """The arrays the kernels and products read, taken from a RobotNet once (see :class:`FusedRobotNet`)."""
+
+    def __init__(self, model: Any) -> None:
+        self.blocks = [self._block(b) for b in (model.block1, model.block2, model.block3)]
+        self.attention = [self._attention(a) for a in (model.attention1, model.attention2, model.attention3)]
+        self.global_w, self.global_b = self._linear(model.global_conv)
+        self.dp = [self._dp(model.dp1), self._dp(model.dp2)]
+        self.classifier = self._linear(model.classifier)
+
+    @staticmethod
+    def _linear(conv: Any) -> tuple[torch.Tensor, torch.Tensor | None]:
+        w = conv.weight.detach().reshape(conv.out_channels, -1)
+        return w, None if conv.bias is None else conv.bias.detach()
+
+    def _block(self, block: Any) -> dict[str, Any]:
+        width = block.edge_conv.out_channels
+        we = block.edge_conv.weight.detach().reshape(width, -1)
+        wd = block.local.delta_conv.weight.detach().reshape(width, 3)
+        out = {"moved": torch.cat([we[:, :3], wd]), "feat_w": we[:, 3:], "feat_b": block.edge_conv.bias.detach(),
+               "bias_d": _np(block.local.delta_conv.bias), "width": width}
+        out["third"] = self._dp(block.third) if block.dp else self._linear(block.third)
+        return out
+
+    def _dp(self, dp: Any) -> dict[str, Any]:
+        dw, pw = dp.depthwise, dp.pointwise
+        kk, c_out = pw.kernel_size[0], pw.out_channels
+        mult = dw.out_channels // dw.in_channels
+        return {"taps": _np(dw.weight[:, 0, :].t()), "bias": _np(dw.bias), "mult": mult,
+                "point_w": pw.weight.detach().permute(2, 0, 1).reshape(kk * c_out, pw.in_channels).contiguous(),
+                "point_b": _np(pw.bias), "k_point": kk, "k_depth": dw.kernel_size[0], "c_out": c_out}
+
+    @staticmethod
+    def _attention(att: Any) -> dict[str, Any]:
+        ca, sa = att.c_attention, att.s_attention
+        return {"c0": _np(ca.c0.weight[:, :, 0]), "c1": _np(ca.c1.weight[:, :, 0]),
+                "spatial": _np(sa.conv.weight[0].t()), "k": sa.conv.kernel_size[0]}
+
+
+class FusedRobotNet:
+    """RobotNet's inference forward on a row of samples, the glue fused (see the module docstring).
+
+    Call it as ``model.forward_with_neighbours`` (the ``network`` of
+    :func:`.segments.forward_distinct`): points (1, M, C_in), idx (1, M, k), segments → (1, M, K).
+    """
+
+    @staticmethod
+    def supports(model: Any) -> bool:
+        """Whether ``model`` is a RobotNet (the only network this runs)."""
+        from .networks.robotnet import RobotNet
+
+        return isinstance(model, RobotNet)
+
+    def __init__(self, model: Any) -> None:
+        if not self.supports(model):
+            raise ParameterError(f"kernels='fused' runs RobotNet only, not {type(model).__name__}")
+        self.model = model
+        self._kernels = _kernels()
+        self._stamp: tuple = ()
+        self._w: _Weights | None = None
+
+    def _weights(self) -> _Weights:
+        stamp = tuple((p.data_ptr(), p._version) for p in self.model.parameters())
+        if self._w is None or stamp != self._stamp:
+            with torch.no_grad():
+                self._w, self._stamp = _Weights(self.model), stamp
+        return self._w
+
+    def __call__(self, points: torch.Tensor, idx: torch.Tensor, segments: Segments) -> torch.Tensor:
+        if points.dim() != 3 or points.shape[0] != 1 or segments is None:
+            raise ParameterError("FusedRobotNet takes one row of samples (1, M, C) with its segments")
+        with torch.inference_mode():
+            return self._forward(points[0].float().contiguous(), idx[0].contiguous(), segments).unsqueeze(0)
+
+    def _forward(self, x: torch.Tensor, idx: torch.Tensor, segments: Segments) -> torch.Tensor:
+        w = self._weights()
+        kn = self._kernels
+        ix = idx.numpy()
+        seg = segments.seg.numpy()
+        weight = segments.weight.reshape(-1).numpy()
+        total = segments.total.reshape(-1).numpy()
+        xyz = x[:, :3].contiguous()
+        feats, attended = x, []
+        for block, att in zip(w.blocks, w.attention, strict=True):
+            h = self._block(block, feats, xyz, ix)
+            out = torch.empty_like(h)
+            pooled = np.empty((len(h), 2), dtype=np.float32)
+            kn["attention"](h.numpy(), ix, seg, weight, total, att["c0"], att["c1"], att["spatial"], pooled,
+                            out.numpy())
+            attended.append(out)
+            feats = out
+        per_point = F.linear(torch.cat(attended, -1), w.global_w, w.global_b).relu_()
+        head = torch.empty(len(x), 2 * per_point.shape[1])
+        kn["head"](per_point.numpy(), *(a.numpy() for a in attended), seg, segments.count, head.numpy())
+        y = self._dp(w.dp[1], self._dp(w.dp[0], head, ix), ix)
+        return F.log_softmax(F.linear(y, *w.classifier), dim=-1)
+
+    def _block(self, b: dict[str, Any], feats: torch.Tensor, xyz: torch.Tensor, ix: np.ndarray) -> torch.Tensor:
+        moved = F.linear(xyz, b["moved"])
+        fpart = F.linear(feats, b["feat_w"], b["feat_b"])
+        width = b["width"]
+        mixed = torch.empty(len(feats), width + feats.shape[1])
+        table = np.empty((len(feats), 2 * width), dtype=np.float32)
+        self._kernels["aggregate"](moved.numpy(), fpart.numpy(), b["bias_d"], ix, feats.numpy(), table, mixed.numpy())
+        third = b["third"]
+        if isinstance(third, dict):
+            return self._dp(third, mixed, ix)
+        return F.linear(mixed, *third).relu_()
+
+    def _dp(self, d: dict[str, Any], x: torch.Tensor, ix: np.ndarray) -> torch.Tensor:
+        if d["mult"] > 1:  # output channel c·m + j reads input channel c (window_conv's repeat)
+            x = x.repeat_interleave(d["mult"], dim=1)
+        depth = torch.empty(len(x), len(d["bias"]))
+        self._kernels["depthwise"](x.numpy(), ix, d["taps"], d["bias"], depth.numpy())
+        taps = F.linear(depth, d["point_w"])
+        out = torch.empty(len(x), d["c_out"])
+        self._kernels["window_sum"](taps.numpy().reshape(len(x), d["k_point"], -1), ix, d["point_b"], out.numpy())
+        return out

@@ -1,0 +1,79 @@
+"""The fused RobotNet forward (models._fused_net) against eager PyTorch."""
+
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from lidarinspect.core.errors import MissingDependency, ParameterError
+from lidarinspect.deploy import TorchBackend
+from lidarinspect.models import _fused_net, create_model
+from lidarinspect.models._fused_net import FusedRobotNet
+from lidarinspect.models.segments import Segments, forward_distinct
+
+
+def _batch(b, n, c, seed):
+    x = np.random.default_rng(seed).normal(size=(b, n, c)).astype(np.float32)
+    x[0, n - 60:] = x[0, :60]  # copies, as cover sampling tops a short window up
+    return x
+
+
+def _agree(a, b):
+    d = np.abs(a - b)
+    return float(np.quantile(d, 0.999)), float(d.max()), bool(np.array_equal(a.argmax(-1), b.argmax(-1)))
+
+
+@pytest.mark.parametrize("channels", [3, 7])  # the catenary model's xyz, the building model's 7 features
+def test_fused_backend_matches_eager_within_the_parity_tolerance(channels):
+    torch.manual_seed(2)
+    model = create_model("robotnet", num_classes=8, in_channels=channels)
+    x = _batch(3, 300, channels, seed=channels)
+    eager, fused = TorchBackend(model)(x), TorchBackend(model, kernels="fused")(x)
+    p999, worst, labels = _agree(fused, eager)
+    assert p999 <= 1e-4 and labels
+    assert worst <= 1e-3  # float32 rounding in another order, not another function
+    assert fused.shape == eager.shape and np.isfinite(fused).all()
+
+
+def test_fused_forward_pools_each_sample_on_its_own():
+    torch.manual_seed(3)
+    model = create_model("robotnet", num_classes=5).eval()
+    x = torch.from_numpy(_batch(2, 200, 3, seed=1))
+    with torch.inference_mode():
+        both = forward_distinct(model, x, network=FusedRobotNet(model))
+        alone = forward_distinct(model, x[1:], network=FusedRobotNet(model))
+    assert torch.allclose(both[1:], alone, atol=1e-5)  # the other sample changes nothing
+
+
+def test_a_changed_weight_is_read_again():
+    torch.manual_seed(4)
+    model = create_model("robotnet", num_classes=8).eval()
+    backend = TorchBackend(model, kernels="fused")
+    x = _batch(1, 128, 3, seed=2)
+    before = backend(x)
+    with torch.no_grad():
+        model.classifier.bias += 1.0  # a uniform shift: the log-softmax is unchanged
+        model.block1.edge_conv.weight.mul_(1.5)  # this one changes the output
+    after, eager = backend(x), TorchBackend(model)(x)
+    assert not np.allclose(before, after, atol=1e-3)
+    assert np.quantile(np.abs(after - eager), 0.999) <= 1e-4
+
+
+def test_other_models_run_as_they_are_and_bad_calls_are_refused():
+    pointnet = create_model("pointnet", num_classes=8)
+    x = _batch(2, 64, 3, seed=3)
+    assert np.array_equal(TorchBackend(pointnet, kernels="fused")(x), TorchBackend(pointnet)(x))
+    with pytest.raises(ParameterError, match="RobotNet only"):
+        FusedRobotNet(pointnet)
+    model = create_model("robotnet", num_classes=8)
+    seg = Segments.from_arrays(np.zeros(10, np.int64), np.ones(10), 1)
+    with pytest.raises(ParameterError, match="one row of samples"):
+        FusedRobotNet(model)(torch.zeros(2, 10, 3), torch.zeros(2, 10, 16, dtype=torch.int64), seg)
+
+
+def test_a_missing_numba_gives_the_install_hint(monkeypatch):
+    monkeypatch.setattr(_fused_net, "_JIT", {})
+    monkeypatch.setitem(sys.modules, "numba", None)
+    with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
+        FusedRobotNet(create_model("robotnet", num_classes=8))

@@ -1,0 +1,58 @@
+"""The sweep kNN (models._sweep_knn) against the KD-tree's rows and a brute-force search."""
+
+import sys
+
+import numpy as np
+import pytest
+
+from lidarinspect.core.errors import MissingDependency
+from lidarinspect.models import _sweep_knn
+from lidarinspect.models._sweep_knn import sweep_rows
+from lidarinspect.models.host_knn import kdtree_rows
+
+
+def _brute(xyz, bounds, k):
+    """Nearest first, equal distances lower index first, padded with the farthest found."""
+    out = np.empty((len(xyz), k), np.int64)
+    p = xyz.astype(np.float64)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        if hi == lo:
+            continue
+        d = ((p[lo:hi, None, :] - p[None, lo:hi, :]) ** 2).sum(-1)
+        order = np.lexsort((np.broadcast_to(np.arange(hi - lo), d.shape), d), axis=1)[:, :k] + lo
+        out[lo:hi, : order.shape[1]] = order
+        out[lo:hi, order.shape[1]:] = order[:, -1:]
+    return out
+
+
+@pytest.mark.parametrize("shape", ["wires", "cube", "quantised"])
+def test_sweep_rows_are_the_exact_neighbours(shape):
+    rng = np.random.default_rng(0)
+    if shape == "wires":  # points along x in a few lines, as a catenary window
+        x = np.stack([rng.random(600) * 6, rng.integers(0, 4, 600) * 0.5, rng.integers(0, 3, 600) * 0.7], 1)
+    elif shape == "cube":
+        x = rng.random((600, 3)) * 3
+    else:  # a LAS file's millimetre grid, coarser: many points at exactly equal distances
+        x = np.round(rng.random((600, 3)) * 8) / 8
+    x = x.astype(np.float32)
+    bounds = np.array([0, 250, 250, 600])  # an empty sample in between
+    rows = sweep_rows(x, bounds, 16)
+    assert np.array_equal(rows, _brute(x, bounds, 16))
+    p = x.astype(np.float64)
+    dist = lambda r: ((p[r] - p[:, None, :]) ** 2).sum(-1)  # noqa: E731
+    assert np.array_equal(dist(rows), dist(kdtree_rows(x, bounds, 16)))  # the KD-tree's distances
+
+
+def test_small_samples_are_padded_and_bad_shapes_refused():
+    x = np.array([[0, 0, 0], [1, 0, 0], [3, 0, 0], [10, 0, 0], [10, 1, 0]], np.float32)
+    rows = sweep_rows(x, np.array([0, 3, 5]), 4)
+    assert rows.tolist() == [[0, 1, 2, 2], [1, 0, 2, 2], [2, 1, 0, 0], [3, 4, 4, 4], [4, 3, 3, 3]]
+    with pytest.raises(ValueError, match=r"\(M, 3\)"):
+        sweep_rows(np.zeros((4, 2), np.float32), np.array([0, 4]), 2)
+
+
+def test_a_missing_numba_gives_the_install_hint(monkeypatch):
+    monkeypatch.setattr(_sweep_knn, "_JIT", {})
+    monkeypatch.setitem(sys.modules, "numba", None)
+    with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
+        sweep_rows(np.zeros((2, 3), np.float32), np.array([0, 2]), 1)
