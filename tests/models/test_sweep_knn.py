@@ -15,7 +15,7 @@ def _brute(xyz, bounds, k):
     """Nearest first, equal distances lower index first, padded with the farthest found."""
     out = np.empty((len(xyz), k), np.int64)
     p = xyz.astype(np.float64)
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
         if hi == lo:
             continue
         d = ((p[lo:hi, None, :] - p[None, lo:hi, :]) ** 2).sum(-1)
