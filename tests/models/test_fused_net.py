@@ -77,3 +77,20 @@ def test_a_missing_numba_gives_the_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)
     with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
         FusedRobotNet(create_model("robotnet", num_classes=8))
+
+
+def test_rows_shared_out_over_threads_give_the_same_output(monkeypatch):
+    torch.manual_seed(5)
+    model = create_model("robotnet", num_classes=8).eval()
+    x = torch.from_numpy(_batch(4, 256, 3, seed=6))
+    fused = FusedRobotNet(model)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        with torch.inference_mode():
+            alone = forward_distinct(model, x, network=fused)
+            monkeypatch.setattr(_fused_net, "PARALLEL_ROWS", 64)  # 2 threads of ~500 rows each
+            shared = forward_distinct(model, x, network=fused)
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(alone, shared)  # each row is computed the same, whichever thread runs it

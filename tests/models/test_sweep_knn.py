@@ -56,3 +56,9 @@ def test_a_missing_numba_gives_the_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)
     with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
         sweep_rows(np.zeros((2, 3), np.float32), np.array([0, 2]), 1)
+
+
+def test_samples_shared_out_over_threads_give_the_same_rows():
+    x = (np.random.default_rng(3).random((900, 3)) * 4).astype(np.float32)
+    bounds = np.array([0, 100, 400, 401, 900])
+    assert np.array_equal(sweep_rows(x, bounds, 16, workers=3), sweep_rows(x, bounds, 16))

@@ -77,7 +77,8 @@ class TorchBackend:
         self._fused_kernels = _fused.fused_kernels  # (imported here: deploy loads no torch until a backend is built)
         with self._fused():  # compiles (or loads) the kernels now; a missing Numba says so here
             pass
-        self._search = {"kdtree": kdtree_rows, "sweep": sweep_rows}.get(knn)
+        self._search = {"kdtree": kdtree_rows, "sweep": self._sweep}.get(knn)
+        self._sweep_rows = sweep_rows
         if knn == "sweep":
             sweep_rows(np.zeros((1, 3), np.float32), np.array([0, 1]), 1)  # compiles (or loads) the sweep now
         self._forward_distinct = forward_distinct
@@ -101,6 +102,10 @@ class TorchBackend:
             out = (self._forward_distinct(self.model, points, network=self._network, search=self._search)
                    if self.distinct else self.model(points))
         return out.float().cpu().numpy()
+
+    def _sweep(self, xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
+        """The sweep kNN, its samples shared out over torch's threads."""
+        return self._sweep_rows(xyz, bounds, k, workers=self._torch.get_num_threads())
 
     def _fused(self) -> Any:
         return self._fused_kernels(self.kernels == "numba")

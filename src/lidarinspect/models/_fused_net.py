@@ -24,6 +24,8 @@ Shapes: points (1, M, C_in), idx (1, M, k), ``segments`` of S samples → (1, M,
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -36,6 +38,16 @@ from .segments import Segments
 __all__ = ["FusedRobotNet"]
 
 _JIT: dict[str, Any] = {}
+#: rows per thread below which a kernel runs on the calling thread alone (a thread hand-off costs
+#: ~20–50 µs; a kernel over 2 000 rows ~0.1–0.5 ms)
+PARALLEL_ROWS = 2048
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _pool() -> ThreadPoolExecutor:
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="fused-net"))
+    return _POOL[0]
 
 
 def _kernels() -> dict[str, Any]:
@@ -48,6 +60,7 @@ def _kernels() -> dict[str, Any]:
         # plain IEEE arithmetic where it multiplies and adds in separate kernels
         fma = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
         plain = numba.njit(cache=True, boundscheck=False, nogil=True)
+        _JIT["table"] = plain(_table)
         _JIT["aggregate"] = fma(_aggregate)
         _JIT["depthwise"] = fma(_depthwise)
         _JIT["window_sum"] = plain(_window_sum)
@@ -56,24 +69,30 @@ def _kernels() -> dict[str, Any]:
     return _JIT
 
 
-def _aggregate(moved: np.ndarray, fpart: np.ndarray, bias_d: np.ndarray, idx: np.ndarray, feats: np.ndarray,
-               table: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``out = [Σ_j ReLU(n_j − c_i)[:W] · ReLU(n_j − c_i)[W:]; feats]`` (Block.aggregate) with the
-    neighbour side n = moved + [fpart; 0] and the centre side c = moved − [0; b_d]. Rows are taken
-    as 1-D views (``table[r]``): the index of a row read from ``idx`` is then checked once, not
-    per channel, and the channel loops vectorise."""
-    rows, k = idx.shape
+def _table(moved: np.ndarray, fpart: np.ndarray, table: np.ndarray, lo: int, hi: int) -> None:  # pragma: no cover - compiled
+    """Rows lo … hi of a block's neighbour side ``table = moved + [fpart; 0]``."""
     width = fpart.shape[1]
-    cin = feats.shape[1]
     zero = np.float32(0.0)
-    for r in range(rows):
+    for r in range(lo, hi):
         t, m, f = table[r], moved[r], fpart[r]
         for c in range(width):
             t[c] = m[c] + f[c]
             t[width + c] = m[width + c] + zero
+
+
+def _aggregate(moved: np.ndarray, table: np.ndarray, bias_d: np.ndarray, idx: np.ndarray, feats: np.ndarray,
+               out: np.ndarray, lo: int, hi: int) -> None:  # pragma: no cover - compiled
+    """Rows lo … hi of ``out = [Σ_j ReLU(n_j − c_i)[:W] · ReLU(n_j − c_i)[W:]; feats]``
+    (Block.aggregate), the neighbour side n = ``table`` (:func:`_table`), the centre side
+    c = moved − [0; b_d]. Rows are taken as 1-D views (``table[r]``): the index of a row read
+    from ``idx`` is then checked once, not per channel, and the channel loops vectorise."""
+    k = idx.shape[1]
+    width = table.shape[1] // 2
+    cin = feats.shape[1]
+    zero = np.float32(0.0)
     acc = np.empty(width, dtype=np.float32)
     cen = np.empty(2 * width, dtype=np.float32)
-    for i in range(rows):
+    for i in range(lo, hi):
         m = moved[i]
         for c in range(width):
             cen[c] = m[c] - zero
@@ -95,14 +114,13 @@ def _aggregate(moved: np.ndarray, fpart: np.ndarray, bias_d: np.ndarray, idx: np
 
 
 def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, bias: np.ndarray,
-               out: np.ndarray) -> None:  # pragma: no cover - compiled
+               out: np.ndarray, lo: int, hi: int) -> None:  # pragma: no cover - compiled
     """ReLU(Σ_j taps[j, c] · x[nbr_j, c] + bias[c]): a depthwise window (multiplier 1; a wider
     one runs on its input channels repeated, as eager does). Shapes: taps (K, C), bias (C,)."""
-    rows = idx.shape[0]
     count, channels = taps.shape
     zero = np.float32(0.0)
     acc = np.empty(channels, dtype=np.float32)
-    for i in range(rows):
+    for i in range(lo, hi):
         xr = x[idx[i, 0]]
         t = taps[0]
         for c in range(channels):
@@ -118,14 +136,14 @@ def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, bias: np.ndarra
             o[c] = zero if v < zero else v
 
 
-def _window_sum(taps: np.ndarray, idx: np.ndarray, bias: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+def _window_sum(taps: np.ndarray, idx: np.ndarray, bias: np.ndarray, out: np.ndarray,
+                lo: int, hi: int) -> None:  # pragma: no cover - compiled
     """ReLU(Σ_j taps[nbr_j, j] + bias): a dense window convolution after its matrix product,
     ``taps`` (M, K, C_out) the K taps' outputs of every point."""
-    rows = idx.shape[0]
     count, c_out = taps.shape[1], taps.shape[2]
     zero = np.float32(0.0)
     acc = np.empty(c_out, dtype=np.float32)
-    for i in range(rows):
+    for i in range(lo, hi):
         t = taps[idx[i, 0], 0]
         for c in range(c_out):
             acc[c] = t[c]
@@ -319,13 +337,26 @@ class FusedRobotNet:
         y = self._dp(w.dp[1], self._dp(w.dp[0], head, ix), ix)
         return F.log_softmax(F.linear(y, *w.classifier), dim=-1)
 
+    def _split(self, kernel: str, rows: int, *args: Any) -> None:
+        """Run a row-wise kernel over rows 0 … rows, in as many threads as torch has (the kernels
+        release the GIL) when there are at least ``PARALLEL_ROWS`` rows."""
+        fn = self._kernels[kernel]
+        parts = min(torch.get_num_threads(), rows // PARALLEL_ROWS)
+        if parts < 2:
+            fn(*args, 0, rows)
+            return
+        cuts = np.linspace(0, rows, parts + 1).astype(np.int64).tolist()
+        for f in [_pool().submit(fn, *args, lo, hi) for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)]:
+            f.result()
+
     def _block(self, b: dict[str, Any], feats: torch.Tensor, xyz: torch.Tensor, ix: np.ndarray) -> torch.Tensor:
         moved = F.linear(xyz, b["moved"])
         fpart = F.linear(feats, b["feat_w"], b["feat_b"])
         width = b["width"]
         mixed = torch.empty(len(feats), width + feats.shape[1])
         table = np.empty((len(feats), 2 * width), dtype=np.float32)
-        self._kernels["aggregate"](moved.numpy(), fpart.numpy(), b["bias_d"], ix, feats.numpy(), table, mixed.numpy())
+        self._split("table", len(feats), moved.numpy(), fpart.numpy(), table)
+        self._split("aggregate", len(feats), moved.numpy(), table, b["bias_d"], ix, feats.numpy(), mixed.numpy())
         third = b["third"]
         if isinstance(third, dict):
             return self._dp(third, mixed, ix)
@@ -335,8 +366,8 @@ class FusedRobotNet:
         if d["mult"] > 1:  # output channel c·m + j reads input channel c (window_conv's repeat)
             x = x.repeat_interleave(d["mult"], dim=1)
         depth = torch.empty(len(x), len(d["bias"]))
-        self._kernels["depthwise"](x.numpy(), ix, d["taps"], d["bias"], depth.numpy())
+        self._split("depthwise", len(x), x.numpy(), ix, d["taps"], d["bias"], depth.numpy())
         taps = F.linear(depth, d["point_w"])
         out = torch.empty(len(x), d["c_out"])
-        self._kernels["window_sum"](taps.numpy().reshape(len(x), d["k_point"], -1), ix, d["point_b"], out.numpy())
+        self._split("window_sum", len(x), taps.numpy().reshape(len(x), d["k_point"], -1), ix, d["point_b"], out.numpy())
         return out

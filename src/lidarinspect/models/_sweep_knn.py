@@ -94,14 +94,26 @@ def _kernel() -> Any:
     return _JIT["sweep"]
 
 
-def sweep_rows(xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
-    """Each point's ``k`` nearest points of its own sample (see the module docstring)."""
+def sweep_rows(xyz: np.ndarray, bounds: np.ndarray, k: int, workers: int = 1) -> np.ndarray:
+    """Each point's ``k`` nearest points of its own sample (see the module docstring);
+    ``workers``: threads sharing out the samples (the kernel releases the GIL)."""
     xyz = np.ascontiguousarray(xyz, dtype=np.float32)
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ValueError(f"xyz must be (M, 3), got shape {xyz.shape}")
     out = np.empty((len(xyz), k), dtype=np.int64)
     sweep = _kernel()
-    for lo, hi in zip(np.asarray(bounds[:-1]).tolist(), np.asarray(bounds[1:]).tolist(), strict=True):
-        if hi > lo:
+    spans = [(lo, hi) for lo, hi in zip(np.asarray(bounds[:-1]).tolist(), np.asarray(bounds[1:]).tolist(), strict=True)
+             if hi > lo]
+
+    def run(part: list[tuple[int, int]]) -> None:
+        for lo, hi in part:
             sweep(xyz, int(lo), int(hi), int(k), out)
+
+    if workers < 2 or len(spans) < 2:
+        run(spans)
+        return out
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(run, [spans[i::workers] for i in range(workers)]))
     return out
