@@ -39,8 +39,8 @@ __all__ = ["FusedRobotNet"]
 
 _JIT: dict[str, Any] = {}
 #: rows per thread below which a kernel runs on the calling thread alone (a thread hand-off costs
-#: ~20–50 µs; a kernel over 2 000 rows ~0.1–0.5 ms)
-PARALLEL_ROWS = 2048
+#: ~20–50 µs; below 2 × 4 096 rows, as in a `segment` batch of 8 × 512 points, splitting measured slower)
+PARALLEL_ROWS = 4096
 _POOL: list[ThreadPoolExecutor] = []
 
 
