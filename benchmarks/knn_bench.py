@@ -1,5 +1,5 @@
 """RobotNet's kNN rows: ``torch.topk`` (``RobotNet.neighbours``) against a KD-tree per sample
-(``models.host_knn.kdtree_rows``) and the sweep (``models._sweep_knn.sweep_rows``), on the distinct points of real ``segment`` batches and on
+(``models.host_knn.kdtree_rows``) and the grid of cells (``models._grid_knn.grid_rows``), on the distinct points of real ``segment`` batches and on
 uniform samples of --points points; torch at 1 and 2 threads; the three take turns repeat by repeat.
 
     python benchmarks/knn_bench.py [--km 1] [--speed 0.4] [--batches 40] [--points 1000] [--repeats 7]
@@ -43,7 +43,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--work", type=Path, default=Path("runs/segment_batches"))
     args = p.parse_args()
-    from lidarinspect.models._sweep_knn import sweep_rows
+    from lidarinspect.models._grid_knn import grid_rows
     from lidarinspect.models.host_knn import kdtree_rows
     from lidarinspect.models.pretrained import resolve_checkpoint
     from lidarinspect.models.segments import distinct_neighbours
@@ -57,10 +57,10 @@ def main() -> None:
     for threads in (1, 2):
         torch.set_num_threads(threads)
         for case, data in cases.items():
-            times: dict[str, list[float]] = {"torch.topk": [], "KD-tree": [], "sweep": []}
+            times: dict[str, list[float]] = {"torch.topk": [], "KD-tree": [], "grid": []}
             with torch.inference_mode():
                 for _ in range(args.repeats + 1):
-                    for name, search in (("torch.topk", None), ("KD-tree", kdtree_rows), ("sweep", sweep_rows)):
+                    for name, search in (("torch.topk", None), ("KD-tree", kdtree_rows), ("grid", grid_rows)):
                         t0 = time.perf_counter()
                         for flat, w, bounds in data:
                             distinct_neighbours(model, flat, w, bounds, search)
@@ -68,8 +68,8 @@ def main() -> None:
             med = {k: statistics.median(v[1:]) for k, v in times.items()}
             print(f"{case:<22} {threads} thread{'s' if threads > 1 else ' '}: torch.topk {med['torch.topk']:7.2f} ms, "
                   f"KD-tree {med['KD-tree']:7.2f} ms (x{med['torch.topk'] / med['KD-tree']:.2f}), "
-                  f"sweep {med['sweep']:7.2f} ms (x{med['torch.topk'] / med['sweep']:.2f}) per batch")
-    for name, search in (("KD-tree", kdtree_rows), ("sweep", sweep_rows)):
+                  f"grid {med['grid']:7.2f} ms (x{med['torch.topk'] / med['grid']:.2f}) per batch")
+    for name, search in (("KD-tree", kdtree_rows), ("grid", grid_rows)):
         same = differ = total = 0
         with torch.inference_mode():
             for flat, w, bounds in rows:

@@ -4,10 +4,10 @@
         [--backends torch,torch-compile,onnxruntime,openvino,openvino-bf16,tvm] [--threads 2]
 
 A backend NAME+kdtree (``torch+kdtree``, ``torch-aot+kdtree``) is that backend with its kNN rows from
-a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``, ``+sweep`` from
-the sweep along each sample's longest axis (``models._sweep_knn``); ``+numba``
+a KD-tree per sample (``models.host_knn``) instead of the model's ``torch.topk``, ``+grid`` from
+a grid of cells per sample (``models._grid_knn``); ``+numba``
 (``torch+kdtree+numba``) adds the fused Numba per-rank loops (``models._fused``) to ``torch``,
-``+fused`` (``torch+sweep+fused``, what ``segment`` runs on catenary windows) runs all the glue
+``+fused`` (``torch+grid+fused``, what ``segment`` runs) runs all the glue
 between the matrix products fused (``models._fused_net``); plain ``torch`` is eager PyTorch as it
 is, the reference of every ratio and parity figure.
 

@@ -1,7 +1,7 @@
 """End-to-end segmentation throughput (read → segment → write) and peak memory.
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
-        [--speed 1.0] [--dask] [--processes] [--knn auto,kdtree,torch] [--kernels fused,numba,torch] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
+        [--speed 1.0] [--dask] [--processes] [--knn grid,kdtree,torch] [--kernels fused,numba,torch] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
@@ -109,7 +109,7 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 
 
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
-           frame_stride: int | str = "auto", knn: str = "auto", kernels: str = "fused") -> dict:
+           frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
@@ -176,9 +176,8 @@ def main() -> None:
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
     p.add_argument("--frame-stride", default="auto",
                    help="catenary files: auto (the default) or N, every N-th frame as one sub-survey (Segmenter(frame_stride=N))")
-    p.add_argument("--knn", default="auto", help="kNN search of the torch backends: auto (the default: sweep for "
-                   "catenary, kdtree for buildings), sweep, kdtree or torch (torch.topk, the model's own), or several, "
-                   "comma-separated (each a case of its own)")
+    p.add_argument("--knn", default="grid", help="kNN search of the torch backends: grid (the default), kdtree or "
+                   "torch (torch.topk, the model's own), or several, comma-separated (each a case of its own)")
     p.add_argument("--kernels", default="fused", help="how the torch backend runs RobotNet: fused (the default), "
                    "numba (the per-rank loops only), torch, or several, comma-separated (each a case of its own)")
     p.add_argument("--child", nargs=10, help=argparse.SUPPRESS)

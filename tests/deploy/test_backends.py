@@ -52,7 +52,7 @@ def test_torch_backend_kdtree_knn_matches_the_models_own_search():
     assert eager.knn == "torch" and kd.knn == "kdtree"
     a, b = eager(x), kd(x)
     assert np.abs(a - b).max() <= 1e-4 and np.array_equal(a.argmax(-1), b.argmax(-1))
-    with pytest.raises(ParameterError, match="knn must be one of torch, kdtree, sweep"):
+    with pytest.raises(ParameterError, match="knn must be one of torch, kdtree, grid"):
         TorchBackend(model, knn="faiss")
 
 

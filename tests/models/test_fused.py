@@ -67,7 +67,8 @@ def test_backend_with_fused_kernels_gives_eagers_labels():
 
 
 def test_segment_runs_the_fused_network_unless_told_otherwise():
-    assert Segmenter(scene="catenary").load("catenary")[1].kernels == "fused"
+    default = Segmenter(scene="catenary").load("catenary")[1]
+    assert default.kernels == "fused" and default.knn == "grid"
     assert Segmenter(scene="catenary", kernels="numba").load("catenary")[1].kernels == "numba"
     assert Segmenter(scene="catenary", kernels="torch").load("catenary")[1].kernels == "torch"
     assert TorchBackend(create_model("robotnet", num_classes=8)).kernels == "torch"  # eager as it is: the reference

@@ -77,10 +77,9 @@ def segment(
                                               "sub-survey, for a survey recorded slower than the model was trained "
                                               "(the shipped model: 1 m/s at 25 Hz); auto: N from the frame spacing "
                                               "of each stretch of track (1 from 2 cm up, 2 at 1.6 cm, 3 at 1-1.2 cm).")] = "auto",
-    knn: Annotated[str, typer.Option(help="kNN search of the torch and torch-aot backends: auto (sweep for catenary "
-                                     "windows, kdtree for building blocks), sweep (a sweep along each sample's "
-                                     "longest axis), kdtree (a KD-tree per sample) or torch (the model's own "
-                                     "torch.topk).")] = "auto",
+    knn: Annotated[str, typer.Option(help="kNN search of the torch and torch-aot backends: grid (a grid of cells "
+                                     "per sample, the fastest), kdtree (a KD-tree per sample) or torch (the "
+                                     "model's own torch.topk).")] = "grid",
     kernels: Annotated[str, typer.Option(help="How the torch backend runs RobotNet: fused (every step between two "
                                          "matrix products one Numba loop, the fastest), numba (only the per-rank "
                                          "loops fused, eager's exact outputs) or torch (PyTorch's kernels).")] = "fused",
@@ -215,7 +214,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
             threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False,
-            knn: str = "auto", kernels: str = "fused") -> None:
+            knn: str = "grid", kernels: str = "fused") -> None:
     import json
 
     from rich.console import Console

@@ -21,7 +21,7 @@ BACKENDS = ("torch", "torch-compile", "torch-aot", "onnxruntime", "openvino", "o
 #: other names accepted for a backend
 ALIASES = {"compile": "torch-compile"}
 #: the kNN searches of the backends that take a ``knn`` option, and those backends
-KNN_SEARCHES = ("torch", "kdtree", "sweep")
+KNN_SEARCHES = ("torch", "kdtree", "grid")
 KNN_BACKENDS = ("torch", "torch-aot")
 #: how eager PyTorch (backend ``torch``) runs RobotNet: PyTorch's kernels, the per-rank loops
 #: fused (:mod:`lidarinspect.models._fused`), or all the glue between the matrix products fused
@@ -45,11 +45,10 @@ class TorchBackend:
     ``knn``: where the kNN rows of those distinct points come from: ``"torch"`` (the model's own
     search, ``torch.topk``: eager PyTorch as it is, the reference of every parity check) or
     ``"kdtree"`` (a KD-tree per sample, :mod:`lidarinspect.models.host_knn`: ~2× faster with one
-    torch thread, exact distances, equal distances lower index first; what ``segment`` uses for
-    building blocks) or ``"sweep"`` (:mod:`lidarinspect.models._sweep_knn`: the same rows by a
-    sweep along each sample's longest axis, ~3× faster than the KD-tree on catenary windows,
-    whose points lie along the track, slower on a building block's floors; ``segment``'s choice
-    for catenary windows). ``kernels``: how RobotNet runs: ``"torch"`` (PyTorch's kernels, eager as
+    torch thread, exact distances, equal distances lower index first) or ``"grid"``
+    (:mod:`lidarinspect.models._grid_knn`: the same rows from a grid of cells, also at the k-th
+    place where equal distances meet; ~1.6× faster than the KD-tree on 1 000 uniform points, ~4×
+    on catenary windows; what ``segment`` uses). ``kernels``: how RobotNet runs: ``"torch"`` (PyTorch's kernels, eager as
     it is), ``"numba"`` (its per-rank loops as fused Numba loops, :mod:`lidarinspect.models._fused`:
     the same arithmetic in the same order, bit-identical outputs on every ``segment`` batch tried,
     1.20–1.28× faster per batch) or ``"fused"`` (every step between two matrix products one Numba
@@ -65,7 +64,7 @@ class TorchBackend:
 
         from ..models import _fused
         from ..models._fused_net import FusedRobotNet
-        from ..models._sweep_knn import sweep_rows
+        from ..models._grid_knn import grid_rows
         from ..models.host_knn import kdtree_rows
         from ..models.segments import forward_distinct
 
@@ -77,10 +76,10 @@ class TorchBackend:
         self._fused_kernels = _fused.fused_kernels  # (imported here: deploy loads no torch until a backend is built)
         with self._fused():  # compiles (or loads) the kernels now; a missing Numba says so here
             pass
-        self._search = {"kdtree": kdtree_rows, "sweep": self._sweep}.get(knn)
-        self._sweep_rows = sweep_rows
-        if knn == "sweep":
-            sweep_rows(np.zeros((1, 3), np.float32), np.array([0, 1]), 1)  # compiles (or loads) the sweep now
+        self._search = {"kdtree": kdtree_rows, "grid": self._grid}.get(knn)
+        self._grid_rows = grid_rows
+        if knn == "grid":
+            grid_rows(np.zeros((1, 3), np.float32), np.array([0, 1]), 1)  # compiles (or loads) the search now
         self._forward_distinct = forward_distinct
         if threads is not None:
             if threads < 1:
@@ -103,9 +102,9 @@ class TorchBackend:
                    if self.distinct else self.model(points))
         return out.float().cpu().numpy()
 
-    def _sweep(self, xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
-        """The sweep kNN, its samples shared out over torch's threads."""
-        return self._sweep_rows(xyz, bounds, k, workers=self._torch.get_num_threads())
+    def _grid(self, xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
+        """The grid kNN, its samples shared out over torch's threads."""
+        return self._grid_rows(xyz, bounds, k, workers=self._torch.get_num_threads())
 
     def _fused(self) -> Any:
         return self._fused_kernels(self.kernels == "numba")

@@ -91,13 +91,11 @@ class Segmenter:
             model whose contract does not record its ``frame_spacing_m``, and in streaming.
             Block (building) models are not affected.
         knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
-            :class:`lidarinspect.deploy.TorchBackend`): ``"auto"`` (the default: ``"sweep"`` for
-            catenary windows, ``"kdtree"`` for building blocks), ``"sweep"`` (a sweep along each
-            sample's longest axis: on 8 × 512-point catenary windows ~3× faster than the KD-tree),
-            ``"kdtree"`` (a KD-tree per sample, ~2× faster than ``torch.topk`` with one torch
-            thread, as each worker of the process and Dask engines has; faster than the sweep on a
-            block's floors and ceilings) or ``"torch"`` (the model's own search). They differ only
-            in the order of points at exactly equal distances and in float32 near-ties
+            :class:`lidarinspect.deploy.TorchBackend`): ``"grid"`` (the default: a grid of cells
+            per sample, exact; ~4× faster than the KD-tree on catenary windows, ~2× on building
+            blocks), ``"kdtree"`` (a KD-tree per sample, ~2× faster than ``torch.topk`` with one
+            torch thread) or ``"torch"`` (the model's own search). They differ only in the order
+            of points at exactly equal distances and in float32 near-ties
             (``benchmarks/knn_bench.py``).
         kernels: how the ``torch`` backend runs RobotNet: ``"fused"`` (the default: every step
             between two matrix products one single-threaded Numba loop,
@@ -111,15 +109,15 @@ class Segmenter:
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int | str = "auto", knn: str = "auto", kernels: str = "fused") -> None:
+                 frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused") -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
             raise ParameterError(f"batch_size must be >= 1, got {batch_size}")
         if backend not in BACKENDS and backend not in ALIASES:
             raise ParameterError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
-        if knn not in (*KNN_SEARCHES, "auto"):
-            raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)} or auto, got {knn!r}")
+        if knn not in KNN_SEARCHES:
+            raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
         if kernels not in KERNELS:
             raise ParameterError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
         self.knn, self.kernels = knn, kernels
@@ -148,7 +146,7 @@ class Segmenter:
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride))
             name = ALIASES.get(self.backend_name, self.backend_name)
-            knn = {"knn": self.knn_for(plan)} if name in KNN_BACKENDS else {}
+            knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
             if name == "torch":
                 knn["kernels"] = self.kernels
             backend = make_backend(name, ckpt.build_model(), threads=self.threads, **knn)
@@ -159,12 +157,6 @@ class Segmenter:
             backend.warmup((views * self.batch_size, plan.points, channels))  # a compiled backend compiles here
             self._loaded[spec] = (ckpt, backend, plan)
         return self._loaded[spec]
-
-    def knn_for(self, plan: SamplingPlan) -> str:
-        """The kNN search for ``plan``'s samples (``knn='auto'``: the sweep for windows, the KD-tree for blocks)."""
-        if self.knn != "auto":
-            return self.knn
-        return "sweep" if plan.kind == "windows" else "kdtree"
 
     def schema_for(self, cloud: PointCloud) -> ClassSchema:
         return self.load(self.scene or guess_scene(cloud))[0].schema

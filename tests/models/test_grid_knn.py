@@ -1,4 +1,4 @@
-"""The sweep kNN (models._sweep_knn) against the KD-tree's rows and a brute-force search."""
+"""The grid kNN (models._grid_knn) against the KD-tree's rows and a brute-force search."""
 
 import sys
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from lidarinspect.core.errors import MissingDependency
-from lidarinspect.models import _sweep_knn
-from lidarinspect.models._sweep_knn import sweep_rows
+from lidarinspect.models import _grid_knn
+from lidarinspect.models._grid_knn import grid_rows
 from lidarinspect.models.host_knn import kdtree_rows
 
 
@@ -26,7 +26,7 @@ def _brute(xyz, bounds, k):
 
 
 @pytest.mark.parametrize("shape", ["wires", "cube", "quantised"])
-def test_sweep_rows_are_the_exact_neighbours(shape):
+def test_grid_rows_are_the_exact_neighbours(shape):
     rng = np.random.default_rng(0)
     if shape == "wires":  # points along x in a few lines, as a catenary window
         x = np.stack([rng.random(600) * 6, rng.integers(0, 4, 600) * 0.5, rng.integers(0, 3, 600) * 0.7], 1)
@@ -36,7 +36,7 @@ def test_sweep_rows_are_the_exact_neighbours(shape):
         x = np.round(rng.random((600, 3)) * 8) / 8
     x = x.astype(np.float32)
     bounds = np.array([0, 250, 250, 600])  # an empty sample in between
-    rows = sweep_rows(x, bounds, 16)
+    rows = grid_rows(x, bounds, 16)
     assert np.array_equal(rows, _brute(x, bounds, 16))
     p = x.astype(np.float64)
     dist = lambda r: ((p[r] - p[:, None, :]) ** 2).sum(-1)  # noqa: E731
@@ -45,20 +45,30 @@ def test_sweep_rows_are_the_exact_neighbours(shape):
 
 def test_small_samples_are_padded_and_bad_shapes_refused():
     x = np.array([[0, 0, 0], [1, 0, 0], [3, 0, 0], [10, 0, 0], [10, 1, 0]], np.float32)
-    rows = sweep_rows(x, np.array([0, 3, 5]), 4)
+    rows = grid_rows(x, np.array([0, 3, 5]), 4)
     assert rows.tolist() == [[0, 1, 2, 2], [1, 0, 2, 2], [2, 1, 0, 0], [3, 4, 4, 4], [4, 3, 3, 3]]
     with pytest.raises(ValueError, match=r"\(M, 3\)"):
-        sweep_rows(np.zeros((4, 2), np.float32), np.array([0, 4]), 2)
+        grid_rows(np.zeros((4, 2), np.float32), np.array([0, 4]), 2)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        grid_rows(np.array([[0, 0, np.nan], [1, 1, 1]], np.float32), np.array([0, 2]), 2)
+
+
+def test_degenerate_samples_one_point_repeated_and_a_line():
+    same = np.zeros((20, 3), np.float32)  # one place: every distance 0, so index order
+    assert np.array_equal(grid_rows(same, np.array([0, 20]), 16), _brute(same, np.array([0, 20]), 16))
+    line = np.zeros((300, 3), np.float32)
+    line[:, 0] = np.random.default_rng(1).random(300) * 100  # spans 0 along y and z
+    assert np.array_equal(grid_rows(line, np.array([0, 300]), 16), _brute(line, np.array([0, 300]), 16))
 
 
 def test_a_missing_numba_gives_the_install_hint(monkeypatch):
-    monkeypatch.setattr(_sweep_knn, "_JIT", {})
+    monkeypatch.setattr(_grid_knn, "_JIT", {})
     monkeypatch.setitem(sys.modules, "numba", None)
     with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
-        sweep_rows(np.zeros((2, 3), np.float32), np.array([0, 2]), 1)
+        grid_rows(np.zeros((2, 3), np.float32), np.array([0, 2]), 1)
 
 
 def test_samples_shared_out_over_threads_give_the_same_rows():
     x = (np.random.default_rng(3).random((900, 3)) * 4).astype(np.float32)
     bounds = np.array([0, 100, 400, 401, 900])
-    assert np.array_equal(sweep_rows(x, bounds, 16, workers=3), sweep_rows(x, bounds, 16))
+    assert np.array_equal(grid_rows(x, bounds, 16, workers=3), grid_rows(x, bounds, 16))

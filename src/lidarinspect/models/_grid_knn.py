@@ -1,0 +1,169 @@
+"""Exact kNN rows from a uniform grid of cells (Numba): the host search ``knn="grid"``.
+
+Each sample's points are put into cubic cells (counting sort, each cell's points in index order),
+sized so that a cell would hold ~k/4 points were the sample's bounding box filled evenly, at most
+64 cells along the longest side. A query visits the cells around its own in shells of growing
+Chebyshev radius, keeping its k best (squared distance, index) pairs in order, and stops once
+the k-th best is nearer than any point outside the cells visited can be. The rows are those of
+:func:`.host_knn.kdtree_rows`: exact float64 distances from the float32 coordinates, nearest
+first, equal distances lower index first (also at the k-th place, where a KD-tree returns
+either), padded with the farthest found when a sample has fewer than k points. No tree to
+walk: on this project's 2-core CPU ~1.6× faster than SciPy's KD-tree on 1 000 uniform points,
+~4× on 8 catenary windows of 512 points and ~2× on 8 building blocks of 1 024
+(``benchmarks/knn_bench.py`` for the catenary batches).
+
+Shapes: xyz (M, 3) float32, the samples' points end to end; bounds (S + 1,) → (M, k) int64.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import MissingDependency
+
+__all__ = ["grid_rows"]
+
+_JIT: dict[str, Any] = {}
+#: points per cell, as a share of k, were the bounding box filled evenly (1/4: measured 2.65 /
+#: 4.0 / 16.9 ms on 1 000 uniform points / 8 catenary windows / 8 building blocks, against
+#: 2.60 / 4.0 / 19.2 at 1/2 and 2.99 / 3.7 / 15.6 at 1/16)
+CELL_SHARE = 4.0
+
+
+def _grid(xyz: np.ndarray, lo: int, hi: int, k: int, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    n = hi - lo
+    pts = np.empty((n, 3), dtype=np.float64)
+    for i in range(n):
+        for d in range(3):
+            pts[i, d] = np.float64(xyz[lo + i, d])
+    low = np.empty(3, dtype=np.float64)
+    span = np.empty(3, dtype=np.float64)
+    volume = 1.0
+    for d in range(3):
+        low[d] = pts[:, d].min()
+        span[d] = pts[:, d].max() - low[d]
+        volume *= max(span[d], 1e-9)
+    h = (volume * k / (CELL_SHARE * n)) ** (1.0 / 3.0)
+    h = max(h, span.max() / 64.0, 1e-12)
+    dims = np.empty(3, dtype=np.int64)
+    for d in range(3):
+        dims[d] = int(span[d] / h) + 1
+    # counting sort into cells, each cell's points in index order
+    home = np.empty((n, 3), dtype=np.int64)
+    cell = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        for d in range(3):
+            home[i, d] = min(int((pts[i, d] - low[d]) / h), dims[d] - 1)
+        cell[i] = (home[i, 0] * dims[1] + home[i, 1]) * dims[2] + home[i, 2]
+    start = np.zeros(dims[0] * dims[1] * dims[2] + 1, dtype=np.int64)
+    for i in range(n):
+        start[cell[i] + 1] += 1
+    for c in range(len(start) - 1):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    ids = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ids[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    sorted_pts = pts[ids]  # the points cell by cell: a cell's points are read one after another
+    kk = min(k, n)
+    best_d = np.empty(kk, dtype=np.float64)
+    best_i = np.empty(kk, dtype=np.int64)
+    for q in range(n):
+        best_d[:] = np.inf
+        best_i[:] = n
+        worst = np.inf
+        qx, qy, qz = pts[q, 0], pts[q, 1], pts[q, 2]
+        radius = 0
+        while True:
+            # the shell of cells at Chebyshev distance ``radius`` from the query's own
+            for da in range(-radius, radius + 1):
+                a = home[q, 0] + da
+                if a < 0 or a >= dims[0]:
+                    continue
+                for db in range(-radius, radius + 1):
+                    b = home[q, 1] + db
+                    if b < 0 or b >= dims[1]:
+                        continue
+                    inner = abs(da) < radius and abs(db) < radius  # only the two end cells along z
+                    step = 2 * radius if inner else 1
+                    dc = -radius
+                    while dc <= radius:
+                        c = home[q, 2] + dc
+                        dc += max(step, 1)
+                        if c < 0 or c >= dims[2]:
+                            continue
+                        cid = (a * dims[1] + b) * dims[2] + c
+                        for p in range(start[cid], start[cid + 1]):
+                            dx = sorted_pts[p, 0] - qx
+                            dy = sorted_pts[p, 1] - qy
+                            dz = sorted_pts[p, 2] - qz
+                            dist = dx * dx + dy * dy + dz * dz
+                            if dist > worst:
+                                continue
+                            j = ids[p]
+                            if dist == worst and j > best_i[kk - 1]:
+                                continue
+                            m = kk - 1
+                            while m > 0 and (dist < best_d[m - 1] or (dist == best_d[m - 1] and j < best_i[m - 1])):
+                                best_d[m] = best_d[m - 1]
+                                best_i[m] = best_i[m - 1]
+                                m -= 1
+                            best_d[m] = dist
+                            best_i[m] = j
+                            worst = best_d[kk - 1]
+            # the nearest any point outside the cells visited can be (none: the grid is covered)
+            bound = np.inf
+            for d in range(3):
+                if home[q, d] - radius > 0:
+                    bound = min(bound, pts[q, d] - (low[d] + (home[q, d] - radius) * h))
+                if home[q, d] + radius < dims[d] - 1:
+                    bound = min(bound, low[d] + (home[q, d] + radius + 1) * h - pts[q, d])
+            bound -= 1e-9 * h  # a point assigned to a cell by a rounded division may lie just outside it
+            if bound == np.inf or worst < bound * bound:  # strictly: an equal one could be a lower index
+                break
+            radius += 1
+        row = out[lo + q]
+        for m in range(kk):
+            row[m] = best_i[m] + lo
+        for m in range(kk, k):
+            row[m] = best_i[kk - 1] + lo
+
+
+def _kernel() -> Any:
+    if not _JIT:
+        try:
+            import numba
+        except ImportError:
+            raise MissingDependency("numba", "fast", "knn='grid' (the host kNN grid)") from None
+        _JIT["grid"] = numba.njit(cache=True, boundscheck=False, nogil=True)(_grid)
+    return _JIT["grid"]
+
+
+def grid_rows(xyz: np.ndarray, bounds: np.ndarray, k: int, workers: int = 1) -> np.ndarray:
+    """Each point's ``k`` nearest points of its own sample (see the module docstring);
+    ``workers``: threads sharing out the samples (the kernel releases the GIL)."""
+    xyz = np.ascontiguousarray(xyz, dtype=np.float32)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"xyz must be (M, 3), got shape {xyz.shape}")
+    if not np.isfinite(xyz).all():
+        raise ValueError("xyz has NaN or infinite coordinates: no neighbours can be found for them")
+    out = np.empty((len(xyz), k), dtype=np.int64)
+    grid = _kernel()
+    spans = [(lo, hi) for lo, hi in zip(np.asarray(bounds[:-1]).tolist(), np.asarray(bounds[1:]).tolist(), strict=True)
+             if hi > lo]
+
+    def run(part: list[tuple[int, int]]) -> None:
+        for lo, hi in part:
+            grid(xyz, int(lo), int(hi), int(k), out)
+
+    if workers < 2 or len(spans) < 2:
+        run(spans)
+        return out
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(run, [spans[i::workers] for i in range(workers)]))
+    return out
