@@ -66,9 +66,7 @@ def main() -> None:
     backends = {}
     for name in args.backends.split(","):
         t0 = time.perf_counter()
-        base, *extras = name.split("+")  # e.g. torch+kdtree+numba: the KD-tree kNN, the fused loops
-        options = {"kernels" if extra in ("numba", "fused") else "knn": extra for extra in extras}
-        be = make_backend(base, robotnet, threads=args.threads, **options)
+        be = make_backend(name, robotnet, threads=args.threads)  # e.g. torch+kdtree+numba
         be.warmup((1, args.points, 3))
         backends[name] = be
         extra = ""

@@ -121,8 +121,8 @@ def test_auto_backend_picks_a_parity_keeping_backend_and_caches_the_choice(tmp_p
     auto = make_backend("auto", model)
     auto.warmup((2, 64, 3))
     report = auto.report
-    assert report["chosen"] in ("torch", "onnxruntime", "openvino")
-    assert set(report["ms"]) == {"torch", "onnxruntime", "openvino"}
+    assert report["chosen"] in ("torch", "torch+grid+fused", "onnxruntime", "openvino")
+    assert set(report["ms"]) == {"torch", "torch+grid+fused", "onnxruntime", "openvino"}
     assert report["parity"][report["chosen"]]["labels_identical"] and auto.name == f"auto:{report['chosen']}"
     x = _batch(2)
     assert np.abs(auto(x) - TorchBackend(model)(x)).max() <= 1e-4
@@ -170,3 +170,25 @@ def test_openvino_backend_f32_matches_eager_bf16_only_when_asked(name, tmp_path,
         assert np.array_equal(out.argmax(-1), ref.argmax(-1))
     else:
         assert np.isfinite(out).all()  # reduced precision: runs, parity not promised
+
+
+def test_variant_names_pick_the_knn_and_kernels_and_auto_races_the_fused_form(tmp_path, monkeypatch):
+    model = _model()
+    be = make_backend("torch+grid+fused", model)
+    assert isinstance(be, TorchBackend) and (be.knn, be.kernels) == ("grid", "fused")
+    assert (make_backend("torch+numba+kdtree", model).knn, make_backend("torch+numba", model).kernels) == ("kdtree", "numba")
+    with pytest.raises(ParameterError, match="unknown variant 'faiss'; known: torch, kdtree, grid, numba, fused"):
+        make_backend("torch+faiss", model)
+    with pytest.raises(ParameterError, match="knn given twice"):
+        make_backend("torch+grid", model, knn="kdtree")
+    with pytest.raises(ParameterError, match="only torch, torch-aot take"):
+        make_backend("onnxruntime+grid", model)
+    monkeypatch.setenv("LIDARINSPECT_CACHE", str(tmp_path))
+    auto = make_backend("auto", model, candidates=("torch", "torch+grid+fused"))
+    auto.warmup((2, 64, 3))
+    assert set(auto.report["ms"]) == {"torch", "torch+grid+fused"}
+    assert auto.report["parity"]["torch+grid+fused"]["p999_abs_logp"] <= 1e-4
+    assert auto.report["parity"]["torch+grid+fused"]["labels_identical"]
+    again = make_backend("auto", model, candidates=("torch", "torch+grid+fused"))
+    again.warmup((2, 64, 3))  # from the cache: the chosen name builds again
+    assert again.report == auto.report and np.array_equal(again(_batch(2)), auto(_batch(2)))

@@ -26,8 +26,9 @@ from ._cache import cache_root, model_key
 __all__ = ["AutoBackend", "CANDIDATES", "TOLERANCE"]
 
 #: backends raced by 'auto' (torch-compile only when asked: its first compilation is slow; tvm
-#: joins when the model was tuned for this machine and shape, torch-aot when its package is cached)
-CANDIDATES = ("torch", "onnxruntime", "openvino")
+#: joins when the model was tuned for this machine and shape, torch-aot when its package is cached);
+#: ``torch+grid+fused`` is eager with the grid kNN and the fused network, what ``segment`` runs
+CANDIDATES = ("torch", "torch+grid+fused", "onnxruntime", "openvino")
 #: max |Δ log-probability| against eager for a float32 backend to keep parity
 TOLERANCE = 1e-4
 

@@ -155,9 +155,31 @@ class CompiledBackend(TorchBackend):
         return out[:b].float().cpu().numpy()
 
 
+def _variant(name: str, options: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """``torch+grid+fused``-style names: a backend of :data:`KNN_BACKENDS` with its ``knn`` search
+    and (``torch`` only) its ``kernels`` named after a ``+``; any order, each at most once."""
+    base, *extras = name.split("+")
+    base = ALIASES.get(base, base)
+    if not extras:
+        return base, options
+    if base not in KNN_BACKENDS:
+        raise ParameterError(f"backend {name!r}: only {', '.join(KNN_BACKENDS)} take +knn / +kernels variants")
+    options = dict(options)
+    for extra in extras:
+        key = "kernels" if extra in KERNELS and base == "torch" and extra != "torch" else "knn"
+        if key == "knn" and extra not in KNN_SEARCHES:
+            allowed = [*KNN_SEARCHES, *(KERNELS[1:] if base == "torch" else ())]
+            raise ParameterError(f"backend {name!r}: unknown variant {extra!r}; known: {', '.join(allowed)}")
+        if key in options:
+            raise ParameterError(f"backend {name!r}: {key} given twice")
+        options[key] = extra
+    return base, options
+
+
 def make_backend(name: str, model: Any, **options: Any) -> Backend:
-    """The backend ``name`` (see :data:`BACKENDS`) around a built model."""
-    name = ALIASES.get(name, name)
+    """The backend ``name`` (see :data:`BACKENDS`) around a built model; ``torch+grid+fused``
+    names the ``torch`` backend with ``knn="grid"`` and ``kernels="fused"`` (see :func:`_variant`)."""
+    name, options = _variant(ALIASES.get(name, name), options)
     if name == "torch":
         return TorchBackend(model, **options)
     if name == "torch-compile":
