@@ -13,8 +13,9 @@ products), the global max with the jump connections.
 
 Same function and weights: the per-element arithmetic is eager's in eager's order, except the
 sums inside the tiny attention products, the channel mean and the sigmoids' ``exp`` (last-bit
-differences; the tests bound the outputs against eager PyTorch at 1e-4, the parity tolerance of
-every backend). Inference only (no autograd), float32, CPU, one row of samples laid end to end
+differences; the tests hold 99.9 % of the log-probabilities within 1e-4 of eager PyTorch's, the
+parity rule of every backend, and all within 1e-3: a log-probability of −500 has float32 steps
+of 6e-5). Inference only (no autograd), float32, CPU, one row of samples laid end to end
 (:mod:`.segments`), which is how every backend runs RobotNet
 (:func:`.segments.forward_distinct`). The weights are read when the network is built and again
 whenever a parameter changes.
@@ -270,13 +271,13 @@ class _Weights:
         mult = dw.out_channels // dw.in_channels
         return {"taps": _np(dw.weight[:, 0, :].t()), "bias": _np(dw.bias), "mult": mult,
                 "point_w": pw.weight.detach().permute(2, 0, 1).reshape(kk * c_out, pw.in_channels).contiguous(),
-                "point_b": _np(pw.bias), "k_point": kk, "k_depth": dw.kernel_size[0], "c_out": c_out}
+                "point_b": _np(pw.bias), "k_point": kk, "c_out": c_out}
 
     @staticmethod
     def _attention(att: Any) -> dict[str, Any]:
         ca, sa = att.c_attention, att.s_attention
         return {"c0": _np(ca.c0.weight[:, :, 0]), "c1": _np(ca.c1.weight[:, :, 0]),
-                "spatial": _np(sa.conv.weight[0].t()), "k": sa.conv.kernel_size[0]}
+                "spatial": _np(sa.conv.weight[0].t())}
 
 
 class FusedRobotNet:
@@ -339,7 +340,7 @@ class FusedRobotNet:
 
     def _split(self, kernel: str, rows: int, *args: Any) -> None:
         """Run a row-wise kernel over rows 0 … rows, in as many threads as torch has (the kernels
-        release the GIL) when there are at least ``PARALLEL_ROWS`` rows."""
+        release the GIL), each with at least ``PARALLEL_ROWS`` rows; else on this thread alone."""
         fn = self._kernels[kernel]
         parts = min(torch.get_num_threads(), rows // PARALLEL_ROWS)
         if parts < 2:
