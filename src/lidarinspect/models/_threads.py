@@ -6,9 +6,15 @@ parallel region then costs a few µs, where handing work to a Python thread pool
 this project's 2-core CPU and made splitting a 1 000-point forward slower, not faster), with as
 many threads as torch's intra-op count. Where no such layer loads, and in a child forked from a
 process that ran one (GNU OpenMP is not fork-safe: Numba ends such a child), the serial form runs.
-Building a pair sets ``numba.config.THREADING_LAYER`` to ``"threadsafe"`` unless it was set
-(``NUMBA_THREADING_LAYER``): Numba's default order would fall back to its workqueue layer, which
-aborts when two threads launch parallel kernels at once.
+Building a pair sets ``numba.config.THREADING_LAYER`` to ``"omp"`` where Numba's OpenMP layer
+loads, else to ``"threadsafe"`` (TBB), unless it was set (``NUMBA_THREADING_LAYER``): Numba's
+default order would fall back to its workqueue layer, which aborts when two threads launch
+parallel kernels at once, and both its default and ``"threadsafe"`` take TBB first whenever
+``libtbb`` is loaded — as it is once OpenVINO has been imported. On TBB the fused RobotNet ran
+slower here: `runtime_bench.py` calls that also timed OpenVINO (so Numba started on TBB) printed
+2.49–2.61× eager for ``torch+grid+fused`` at 1 × 1 000 points, calls without it 3.36–4.18×, and
+alternating processes on either layer (a `/tmp` script, three pairs) 2.63–3.13× on TBB against
+3.15–4.19× on OpenMP.
 """
 
 from __future__ import annotations
@@ -28,13 +34,22 @@ def jit_pair(fn: Callable, **options: Any) -> tuple[Callable, Callable]:
     import numba
 
     if numba.config.THREADING_LAYER == "default":  # never the workqueue layer: it is not thread-safe
-        numba.config.THREADING_LAYER = "threadsafe"
+        numba.config.THREADING_LAYER = "omp" if _omp_loads() else "threadsafe"
     base = {"cache": True, "boundscheck": False, "nogil": True, **options}
     # a copy under another name: Numba's on-disk cache keys a function by its name and line, not
     # by ``parallel``, so the two forms would otherwise load each other's machine code
     twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     return numba.njit(**base)(fn), numba.njit(parallel=True, **base)(twin)
+
+
+def _omp_loads() -> bool:
+    """Whether Numba's OpenMP layer loads here (its module imports; no threads are started)."""
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def parallel_parts(work: int, unit: int) -> int:
