@@ -133,15 +133,70 @@ def test_the_workqueue_layer_is_given_up_for_the_serial_forms(monkeypatch):
     import numba
 
     pair = _fused_net._kernels()["table"]
-    moved, fpart = np.ones((600, 8), np.float32), np.full((600, 4), 2.0, np.float32)
-    table = np.zeros((600, 8), np.float32)
+    xyz, moved_t = np.ones((600, 3), np.float32), np.full((3, 8), 1 / 3, np.float32)
+    fpart = np.full((600, 4), 2.0, np.float32)
+    moved, table = np.zeros((600, 8), np.float32), np.zeros((600, 8), np.float32)
     monkeypatch.setattr(_threads, "_STATE", {})
     monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")  # as if launched with it before us
     threads = torch.get_num_threads()
     try:
         torch.set_num_threads(2)
-        _threads.run(pair, 2, moved, fpart, table, 0, 600)
+        _threads.run(pair, 2, xyz, moved_t, fpart, moved, table, 0, 600)
         assert parallel_parts(600, 256) == 1  # (not thread-safe: a second thread's launch would abort)
     finally:
         torch.set_num_threads(threads)
-    np.testing.assert_array_equal(table, np.concatenate([np.full((600, 4), 3.0), np.ones((600, 4))], 1))
+    np.testing.assert_allclose(moved, 1.0, rtol=1e-6)
+    np.testing.assert_allclose(table, np.concatenate([np.full((600, 4), 3.0), np.ones((600, 4))], 1), rtol=1e-6)
+
+
+@pytest.mark.parametrize("parts", [1, 2])
+def test_the_depth_3_product_repeats_the_gemm_bit_for_bit(parts):
+    import torch.nn.functional as F
+
+    rng = np.random.default_rng(5)
+    xyz = (rng.random((700, 3)) * 30 - 10).astype(np.float32)
+    w = rng.standard_normal((16, 3)).astype(np.float32)
+    fpart = rng.standard_normal((700, 8)).astype(np.float32)
+    moved, table = np.empty((700, 16), np.float32), np.empty((700, 16), np.float32)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(parts)
+        _threads.run(_fused_net._kernels()["table"], parts, xyz, np.ascontiguousarray(w.T), fpart, moved, table, 0, 700)
+        ref = F.linear(torch.from_numpy(xyz), torch.from_numpy(w)).numpy()
+    finally:
+        torch.set_num_threads(threads)
+    np.testing.assert_array_equal(moved, ref)  # (a plain a·b + c·d + e·f differs in ~1/3 of them)
+    np.testing.assert_array_equal(table[:, :8], moved[:, :8] + fpart)
+    np.testing.assert_array_equal(table[:, 8:], moved[:, 8:])
+
+
+def test_a_dp_module_writes_its_output_repeated_for_the_next_ones_multiplier():
+    torch.manual_seed(4)
+    model = create_model("robotnet", num_classes=5, in_channels=3).eval()
+    fused = FusedRobotNet(model)
+    w = fused._weights()
+    x = torch.rand(300, 128)
+    ix = torch.from_numpy(np.random.default_rng(0).integers(0, 300, (300, 16))).numpy()
+    once = fused._dp(w.dp[0], x, ix)
+    twice = fused._dp(w.dp[0], x, ix, repeat=2)
+    assert torch.equal(twice, once.repeat_interleave(2, dim=1))
+    assert torch.equal(fused._dp(w.dp[1], twice, ix), fused._dp(w.dp[1], once, ix))
+
+
+def test_numbas_openmp_layer_is_chosen_over_tbb_and_a_users_choice_kept(monkeypatch):
+    import numba
+
+    def twice(x):  # pragma: no cover - compiled
+        return 2 * x
+
+    monkeypatch.setattr(numba.config, "THREADING_LAYER", "default")
+    monkeypatch.setattr(_threads, "_omp_loads", lambda: True)
+    _threads.jit_pair(twice)
+    assert numba.config.THREADING_LAYER == "omp"  # (Numba's own orders take TBB first once libtbb is loaded)
+    monkeypatch.setattr(numba.config, "THREADING_LAYER", "default")
+    monkeypatch.setattr(_threads, "_omp_loads", lambda: False)
+    _threads.jit_pair(twice)
+    assert numba.config.THREADING_LAYER == "threadsafe"  # never the workqueue layer
+    monkeypatch.setattr(numba.config, "THREADING_LAYER", "tbb")
+    _threads.jit_pair(twice)
+    assert numba.config.THREADING_LAYER == "tbb"

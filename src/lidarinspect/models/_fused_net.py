@@ -54,14 +54,15 @@ def _kernels() -> dict[str, Any]:
             import numba
         except ImportError:
             raise MissingDependency("numba", "fast", "kernels='fused' (fused CPU network)") from None
-        global prange
+        global prange, fma
         prange = numba.prange  # read when the kernels compile: the parallel forms split their rows
+        fma = _fma_intrinsic()
         # "contract" where eager computes a fused multiply-add (addcmul, the depthwise taps);
         # plain IEEE arithmetic where it multiplies and adds in separate kernels
-        fma = {"fastmath": {"contract"}}
+        contract = {"fastmath": {"contract"}}
         _JIT["table"] = jit_pair(_table)
-        _JIT["aggregate"] = jit_pair(_aggregate, **fma)
-        _JIT["depthwise"] = jit_pair(_depthwise, **fma)
+        _JIT["aggregate"] = jit_pair(_aggregate, **contract)
+        _JIT["depthwise"] = jit_pair(_depthwise, **contract)
         _JIT["window_sum"] = jit_pair(_window_sum)
         plain = numba.njit(cache=True, boundscheck=False, nogil=True)
         _JIT["attention"] = jit_pair(_attention)
@@ -73,15 +74,49 @@ def _kernels() -> dict[str, Any]:
 prange = range
 
 
-def _table(moved: np.ndarray, fpart: np.ndarray, table: np.ndarray, lo: int, hi: int, parts: int) -> None:  # pragma: no cover - compiled
-    """Rows lo … hi of a block's neighbour side ``table = moved + [fpart; 0]``."""
+def _fma_python(a: float, b: float, c: float) -> float:
+    """a · b + c (the Python form; compiled, one rounding: :func:`_fma_intrinsic`)."""
+    return a * b + c
+
+
+#: ``fma(a, b, c)`` in the kernels: :func:`_fma_intrinsic` once they compile
+fma = _fma_python
+
+
+def _fma_intrinsic() -> Any:
+    """float32 ``fma(a, b, c)`` = a · b + c rounded once (LLVM's ``llvm.fma``): the multiply-add
+    order of oneDNN / MKL's products written out, so their results come out bit for bit
+    (``fastmath`` contraction fuses whichever product LLVM picks)."""
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fma32(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.fma(*args)
+
+        return types.float32(types.float32, types.float32, types.float32), codegen
+
+    return fma32
+
+
+def _table(xyz: np.ndarray, moved_t: np.ndarray, fpart: np.ndarray, moved: np.ndarray, table: np.ndarray,
+           lo: int, hi: int, parts: int) -> None:  # pragma: no cover - compiled
+    """Rows lo … hi of a block's ``moved = xyz · moved_t`` ([W_Δ·x; W_d·x], a product of depth 3
+    here rather than a call of MKL's GEMM, whose sum it repeats: x0·w0, then two fused
+    multiply-adds, bit for bit, tested) and neighbour side ``table = moved + [fpart; 0]``.
+    Shapes: xyz (M, 3), moved_t (3, 2W), fpart (M, W) → moved, table (M, 2W)."""
     width = fpart.shape[1]
     zero = np.float32(0.0)
+    w0, w1, w2 = moved_t[0], moved_t[1], moved_t[2]
     for part in prange(parts):  # part … of the rows lo … hi, on a thread of its own
         first = lo + (hi - lo) * part // parts
         last = lo + (hi - lo) * (part + 1) // parts
         for r in range(first, last):
             t, m, f = table[r], moved[r], fpart[r]
+            x0, x1, x2 = xyz[r, 0], xyz[r, 1], xyz[r, 2]
+            for c in range(2 * width):
+                m[c] = fma(x2, w2[c], fma(x1, w1[c], x0 * w0[c]))
             for c in range(width):
                 t[c] = m[c] + f[c]
                 t[width + c] = m[width + c] + zero
@@ -108,8 +143,28 @@ def _aggregate(moved: np.ndarray, table: np.ndarray, bias_d: np.ndarray, idx: np
                 cen[c] = m[c] - zero
                 cen[width + c] = m[width + c] - bias_d[c]
             acc[:] = zero
-            for j in range(k):
-                t = table[idx[i, j]]
+            j = 0
+            while j + 3 < k:  # four neighbours per pass over the channels: acc is read and written
+                # once for four products, still added one at a time in rank order (bit for bit the
+                # one-rank loop; 1.20–1.28× faster on 1 000 × 16 rows, a `/tmp` script)
+                t0, t1, t2, t3 = table[idx[i, j]], table[idx[i, j + 1]], table[idx[i, j + 2]], table[idx[i, j + 3]]
+                for c in range(width):
+                    ce, cw = cen[c], cen[width + c]
+                    e0, w0 = t0[c] - ce, t0[width + c] - cw
+                    e1, w1 = t1[c] - ce, t1[width + c] - cw
+                    e2, w2 = t2[c] - ce, t2[width + c] - cw
+                    e3, w3 = t3[c] - ce, t3[width + c] - cw
+                    e0, w0 = zero if e0 < zero else e0, zero if w0 < zero else w0
+                    e1, w1 = zero if e1 < zero else e1, zero if w1 < zero else w1
+                    e2, w2 = zero if e2 < zero else e2, zero if w2 < zero else w2
+                    e3, w3 = zero if e3 < zero else e3, zero if w3 < zero else w3
+                    a = acc[c] + e0 * w0
+                    a = a + e1 * w1
+                    a = a + e2 * w2
+                    acc[c] = a + e3 * w3
+                j += 4
+            for r in range(j, k):
+                t = table[idx[i, r]]
                 for c in range(width):
                     e = t[c] - cen[c]
                     w = t[width + c] - cen[width + c]
@@ -138,9 +193,16 @@ def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, bias: np.ndarra
             t = taps[0]
             for c in range(channels):
                 acc[c] = xr[c] * t[c]
-            for j in range(1, count):
-                xr = x[idx[i, j]]
-                t = taps[j]
+            j = 1
+            while j + 1 < count:  # two taps per pass, added one at a time (bit for bit)
+                x0, x1, t0, t1 = x[idx[i, j]], x[idx[i, j + 1]], taps[j], taps[j + 1]
+                for c in range(channels):
+                    a = acc[c] + x0[c] * t0[c]
+                    acc[c] = a + x1[c] * t1[c]
+                j += 2
+            for r in range(j, count):
+                xr = x[idx[i, r]]
+                t = taps[r]
                 for c in range(channels):
                     acc[c] += xr[c] * t[c]
             o = out[i]
@@ -152,8 +214,11 @@ def _depthwise(x: np.ndarray, idx: np.ndarray, taps: np.ndarray, bias: np.ndarra
 def _window_sum(taps: np.ndarray, idx: np.ndarray, bias: np.ndarray, out: np.ndarray,
                 lo: int, hi: int, parts: int) -> None:  # pragma: no cover - compiled
     """ReLU(Σ_j taps[nbr_j, j] + bias): a dense window convolution after its matrix product,
-    ``taps`` (M, K, C_out) the K taps' outputs of every point."""
+    ``taps`` (M, K, C_out) the K taps' outputs of every point. ``out`` (M, C_out · m): each
+    channel written m times in a row (channel c at c·m … c·m + m − 1), the input a depthwise
+    window of multiplier m reads (eager's ``repeat_interleave``)."""
     count, c_out = taps.shape[1], taps.shape[2]
+    rep = out.shape[1] // c_out
     zero = np.float32(0.0)
     for part in prange(parts):  # part … of the rows lo … hi, on a thread of its own
         first = lo + (hi - lo) * part // parts
@@ -163,14 +228,28 @@ def _window_sum(taps: np.ndarray, idx: np.ndarray, bias: np.ndarray, out: np.nda
             t = taps[idx[i, 0], 0]
             for c in range(c_out):
                 acc[c] = t[c]
-            for j in range(1, count):
-                t = taps[idx[i, j], j]
+            j = 1
+            while j + 1 < count:  # two taps per pass, added one at a time (bit for bit)
+                t0, t1 = taps[idx[i, j], j], taps[idx[i, j + 1], j + 1]
+                for c in range(c_out):
+                    a = acc[c] + t0[c]
+                    acc[c] = a + t1[c]
+                j += 2
+            for r in range(j, count):
+                t = taps[idx[i, r], r]
                 for c in range(c_out):
                     acc[c] += t[c]
             o = out[i]
-            for c in range(c_out):
-                v = acc[c] + bias[c]
-                o[c] = zero if v < zero else v
+            if rep == 1:
+                for c in range(c_out):
+                    v = acc[c] + bias[c]
+                    o[c] = zero if v < zero else v
+            else:
+                for c in range(c_out):
+                    v = acc[c] + bias[c]
+                    v = zero if v < zero else v
+                    for m in range(rep):
+                        o[c * rep + m] = v
 
 
 def _attention(x: np.ndarray, idx: np.ndarray, seg: np.ndarray, weight: np.ndarray, total: np.ndarray,
@@ -299,7 +378,7 @@ class _Weights:
         width = block.edge_conv.out_channels
         we = block.edge_conv.weight.detach().reshape(width, -1)
         wd = block.local.delta_conv.weight.detach().reshape(width, 3)
-        out = {"moved": torch.cat([we[:, :3], wd]), "feat_w": we[:, 3:], "feat_b": block.edge_conv.bias.detach(),
+        out = {"moved_t": _np(torch.cat([we[:, :3], wd]).t()), "feat_w": we[:, 3:], "feat_b": block.edge_conv.bias.detach(),
                "bias_d": _np(block.local.delta_conv.bias), "width": width}
         out["third"] = self._dp(block.third) if block.dp else self._linear(block.third)
         return out
@@ -369,7 +448,7 @@ class FusedRobotNet:
         seg = segments.seg.numpy()
         weight = segments.weight.reshape(-1).numpy()
         total = segments.total.reshape(-1).numpy()
-        xyz = x[:, :3].contiguous()
+        xyz = np.ascontiguousarray(x[:, :3].numpy())
         feats, attended = x, []
         for block, att in zip(w.blocks, w.attention, strict=True):
             h = self._block(block, feats, xyz, ix)
@@ -382,7 +461,7 @@ class FusedRobotNet:
         per_point = F.linear(torch.cat(attended, -1), w.global_w, w.global_b).relu_()
         head = torch.empty(len(x), 2 * per_point.shape[1])
         kn["head"](per_point.numpy(), *(a.numpy() for a in attended), seg, segments.count, head.numpy())
-        y = self._dp(w.dp[1], self._dp(w.dp[0], head, ix), ix)
+        y = self._dp(w.dp[1], self._dp(w.dp[0], head, ix, repeat=w.dp[1]["mult"]), ix)
         return F.log_softmax(F.linear(y, *w.classifier), dim=-1)
 
     def _split(self, kernel: str, rows: int, *args: Any) -> None:
@@ -390,25 +469,27 @@ class FusedRobotNet:
         of at least ``PARALLEL_ROWS`` rows, or in one (:mod:`._threads`)."""
         run(self._kernels[kernel], parallel_parts(rows, PARALLEL_ROWS), *args, 0, rows)
 
-    def _block(self, b: dict[str, Any], feats: torch.Tensor, xyz: torch.Tensor, ix: np.ndarray) -> torch.Tensor:
-        moved = F.linear(xyz, b["moved"])
+    def _block(self, b: dict[str, Any], feats: torch.Tensor, xyz: np.ndarray, ix: np.ndarray) -> torch.Tensor:
         fpart = F.linear(feats, b["feat_w"], b["feat_b"])
-        width = b["width"]
-        mixed = torch.empty(len(feats), width + feats.shape[1])
-        table = np.empty((len(feats), 2 * width), dtype=np.float32)
-        self._split("table", len(feats), moved.numpy(), fpart.numpy(), table)
-        self._split("aggregate", len(feats), moved.numpy(), table, b["bias_d"], ix, feats.numpy(), mixed.numpy())
+        width, rows = b["width"], len(feats)
+        mixed = torch.empty(rows, width + feats.shape[1])
+        moved = np.empty((rows, 2 * width), dtype=np.float32)
+        table = np.empty((rows, 2 * width), dtype=np.float32)
+        self._split("table", rows, xyz, b["moved_t"], fpart.numpy(), moved, table)
+        self._split("aggregate", rows, moved, table, b["bias_d"], ix, feats.numpy(), mixed.numpy())
         third = b["third"]
         if isinstance(third, dict):
             return self._dp(third, mixed, ix)
         return F.linear(mixed, *third).relu_()
 
-    def _dp(self, d: dict[str, Any], x: torch.Tensor, ix: np.ndarray) -> torch.Tensor:
-        if d["mult"] > 1:  # output channel c·m + j reads input channel c (window_conv's repeat)
+    def _dp(self, d: dict[str, Any], x: torch.Tensor, ix: np.ndarray, repeat: int = 1) -> torch.Tensor:
+        """A DP module; ``repeat``: its output channels each written that many times in a row
+        (the input of a DP module whose depthwise window has that multiplier)."""
+        if x.shape[1] != len(d["bias"]):  # output channel c·m + j reads input channel c (window_conv's repeat)
             x = x.repeat_interleave(d["mult"], dim=1)
         depth = torch.empty(len(x), len(d["bias"]))
         self._split("depthwise", len(x), x.numpy(), ix, d["taps"], d["bias"], depth.numpy())
         taps = F.linear(depth, d["point_w"])
-        out = torch.empty(len(x), d["c_out"])
+        out = torch.empty(len(x), d["c_out"] * repeat)
         self._split("window_sum", len(x), taps.numpy().reshape(len(x), d["k_point"], -1), ix, d["point_b"], out.numpy())
         return out
