@@ -80,7 +80,8 @@ def _keep_best(dist: np.ndarray, index: np.ndarray, count: int, kk: int) -> floa
 
 
 def _grid(xyz: np.ndarray, lo: int, hi: int, k: int, out: np.ndarray, q0: int, q1: int) -> None:  # pragma: no cover - compiled
-    """Rows q0 … q1 of sample lo … hi (positions within the sample)."""
+    """The rows of the queries q0 … q1 of sample lo … hi, counted in cell order (so a part of
+    the queries is a part of the cells)."""
     n = hi - lo
     pts = np.empty((n, 3), dtype=np.float64)
     for i in range(n):
@@ -122,7 +123,8 @@ def _grid(xyz: np.ndarray, lo: int, hi: int, k: int, out: np.ndarray, q0: int, q
     # the k best after each shell (:func:`_keep_best`)
     best_d = np.empty(n + kk, dtype=np.float64)
     best_i = np.empty(n + kk, dtype=np.int64)
-    for q in range(q0, q1):
+    for position in range(q0, q1):  # the queries cell by cell: a query's cells were just read for the one before
+        q = ids[position]
         count = 0
         worst = np.inf
         qx, qy, qz = pts[q, 0], pts[q, 1], pts[q, 2]

@@ -42,10 +42,11 @@ class Segments:
 
     @classmethod
     def from_arrays(cls, seg: np.ndarray, weight: np.ndarray, count: int, device: Any = "cpu") -> Segments:
-        seg_t = torch.as_tensor(np.ascontiguousarray(seg, dtype=np.int64), device=device)
-        w = torch.as_tensor(np.ascontiguousarray(weight, dtype=np.float32), device=device).reshape(-1, 1)
-        total = torch.zeros(count, 1, device=device).index_add_(0, seg_t, w)
-        return cls(seg_t, w, total, int(count))
+        seg = np.ascontiguousarray(seg, dtype=np.int64)
+        weight = np.ascontiguousarray(weight, dtype=np.float32).reshape(-1)
+        total = np.bincount(seg, weights=weight, minlength=count).astype(np.float32)  # (copy counts: exact)
+        return cls(torch.as_tensor(seg, device=device), torch.as_tensor(weight, device=device).reshape(-1, 1),
+                   torch.as_tensor(total, device=device).reshape(-1, 1), int(count))
 
     def mean(self, x: torch.Tensor) -> torch.Tensor:
         """Per-sample mean over its points, copies counted. Shapes: (1, M, C) → (1, S, C).
@@ -140,9 +141,14 @@ def forward_distinct(model: torch.nn.Module, points: torch.Tensor,
     first, inverse = distinct_rows(host)
     sample = first // n
     weight = np.bincount(inverse, minlength=len(first))
-    flat = points.reshape(b * n, c)[torch.from_numpy(first).to(points.device)].unsqueeze(0)
+    copies = len(first) < b * n  # (else ``first`` is every slot in order: nothing to gather or spread)
+    flat = points.reshape(1, b * n, c)
+    if copies:
+        flat = flat[0, torch.from_numpy(first).to(points.device)].unsqueeze(0)
     row_idx = distinct_neighbours(model, flat[..., :3].contiguous(), weight, np.searchsorted(sample, np.arange(b + 1)),
                                   search)
     segments = Segments.from_arrays(sample, weight, b, device=points.device)
     out = (network or model.forward_with_neighbours)(flat, row_idx.unsqueeze(0), segments)
+    if not copies:
+        return out.reshape(b, n, -1)
     return out[0].index_select(0, torch.from_numpy(inverse).to(points.device)).reshape(b, n, -1)
