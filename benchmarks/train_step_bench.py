@@ -8,10 +8,13 @@ Catenary windows are drawn exactly as ``scripts/train_default_models.sh`` trains
 ``robotnet-catenary`` (512 points, adaptive windows of <= 150 frames, batch 16): a window with
 fewer than 512 points is topped up with copies of its own points. The same batches go through
 one optimisation step (forward, NLL loss, backward, Adam) and one inference forward, once with
-``model(points)`` (every slot) and once with ``models.segments.forward_distinct`` (each distinct
-point once), and, for the training step, once more with each distinct point once but autograd
-recording the per-rank loops step by step (``_robotnet_parts.autograd_loops()``, the training of
-before stop 24); the forms take turns batch by batch in this one process; every figure is the
+``model(points)`` (every slot), once with ``models.segments.forward_distinct`` (each distinct
+point once) and once with it and the grid kNN (``search_for``: what ``lidarinspect train`` runs on
+CPU since stop 30), and, for the training step, twice more with each distinct point once: the
+per-rank loops' written-out backward as PyTorch loops (``_rank_grad.torch_loops()``: stops 24–29;
+since stop 30 they run as Numba kernels, ``models._train_kernels``) and autograd recording the
+loops step by step (``_robotnet_parts.autograd_loops()``, the training of before stop 24); the
+forms take turns batch by batch in this one process; every figure is the
 median over --repeats passes of the summed time for --batches batches. Also printed: the share of
 slots that are copies, and the largest loss / gradient difference between the forms.
 """
@@ -60,17 +63,29 @@ def main() -> None:
     torch.manual_seed(0)
     model = create_model("robotnet", num_classes=8, in_channels=3)
     opt = torch.optim.Adam(model.parameters(), lr=1e-6)
+    from lidarinspect.models.networks._rank_grad import torch_loops
     from lidarinspect.models.networks._robotnet_parts import autograd_loops
+    from lidarinspect.models.segments import search_for
+
+    def distinct_topk(x):
+        return forward_distinct(model, x)
 
     def distinct_autograd(x):  # timed inside autograd_loops() by step()
         return forward_distinct(model, x)
 
-    forms = {"every slot": model, "distinct points": lambda x: forward_distinct(model, x)}
-    train_forms = {**forms, "distinct, autograd loops": distinct_autograd}
+    def distinct_torch_loops(x):  # timed inside torch_loops() by step()
+        return forward_distinct(model, x)
+
+    def distinct_grid(x):  # what lidarinspect train runs on CPU
+        return forward_distinct(model, x, search=search_for(x))
+
+    forms = {"every slot": model, "distinct points": distinct_topk, "distinct, grid kNN": distinct_grid}
+    train_forms = {**forms, "distinct, torch loops": distinct_torch_loops, "distinct, autograd loops": distinct_autograd}
+    contexts = {distinct_autograd: autograd_loops, distinct_torch_loops: torch_loops}
 
     def step(fwd, x, y) -> float:
         opt.zero_grad(set_to_none=True)
-        with autograd_loops() if fwd is distinct_autograd else contextlib.nullcontext():  # forward and backward
+        with contexts.get(fwd, contextlib.nullcontext)():  # forward and backward
             loss = F.nll_loss(fwd(x).reshape(-1, 8), y.reshape(-1), ignore_index=255)
             loss.backward()
         opt.step()
@@ -122,8 +137,10 @@ def main() -> None:
                 totals[name].append(acc[name])
         med = {k: statistics.median(v) for k, v in totals.items()}
         base = med["every slot"]
+        loops = med.get("distinct, torch loops")
         for name, sec in med.items():
-            print(f"{what:10s} [{name:24s}] {1000 * sec / len(batches):8.1f} ms per batch   x {base / sec:.2f}")
+            vs_loops = f"   x {loops / sec:.2f} vs torch loops" if loops else ""
+            print(f"{what:10s} [{name:24s}] {1000 * sec / len(batches):8.1f} ms per batch   x {base / sec:.2f}{vs_loops}")
 
 
 if __name__ == "__main__":

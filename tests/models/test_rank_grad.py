@@ -1,5 +1,7 @@
 """The hand-written backward passes of RobotNet's per-rank loops (models.networks._rank_grad):
-exact gradients (double-precision gradcheck), and the training forward equal to the plain loops."""
+exact gradients (double-precision gradcheck), both as Numba kernels (models._train_kernels, what
+runs on CPU) and as the PyTorch loops, the two forms agreeing, and the training forward equal
+to the plain loops."""
 
 from __future__ import annotations
 
@@ -25,20 +27,64 @@ def _double(*shape: int, seed: int) -> torch.Tensor:
     return torch.randn(*shape, generator=g, dtype=torch.float64).requires_grad_()
 
 
-def test_rank_aggregate_gradient_is_exact():
+FORMS = {"numba": contextlib.nullcontext, "torch": _rank_grad.torch_loops}
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_rank_aggregate_gradient_is_exact(form):
     # values on both sides of 0, so the ReLU masks of both halves are exercised
     neighbour, centre = _double(40, 10, seed=1), _double(40, 10, seed=2)
-    assert torch.autograd.gradcheck(_rank_grad._RankAggregate.apply, (neighbour, centre, _index(6, 40)))
+    with FORMS[form]():
+        assert torch.autograd.gradcheck(_rank_grad._RankAggregate.apply, (neighbour, centre, _index(6, 40)))
 
 
-def test_depthwise_window_gradient_is_exact():
+@pytest.mark.parametrize("form", FORMS)
+def test_depthwise_window_gradient_is_exact(form):
     x, w = _double(40, 6, seed=3), _double(6, 3, seed=4)
-    assert torch.autograd.gradcheck(_rank_grad._DepthwiseWindow.apply, (x, w, _index(3, 40)))
+    with FORMS[form]():
+        assert torch.autograd.gradcheck(_rank_grad._DepthwiseWindow.apply, (x, w, _index(3, 40)))
 
 
-def test_dense_window_gradient_is_exact():
+@pytest.mark.parametrize("form", FORMS)
+def test_dense_window_gradient_is_exact(form):
     taps = _double(40, 5, 4, seed=5)
-    assert torch.autograd.gradcheck(_rank_grad._DenseWindow.apply, (taps, _index(5, 40)))
+    with FORMS[form]():
+        assert torch.autograd.gradcheck(_rank_grad._DenseWindow.apply, (taps, _index(5, 40)))
+
+
+def _passes(fn, inputs, idx, threads: int, form: str):
+    """fn's output and its inputs' gradients for a fixed upstream gradient, float32."""
+    leaves = [t.detach().float().clone().requires_grad_() for t in inputs]
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        with FORMS[form]():
+            out = fn(*leaves, idx)
+            out.backward(torch.linspace(-1.0, 1.0, out.numel()).reshape(out.shape))
+    finally:
+        torch.set_num_threads(before)
+    return [out.detach()] + [t.grad for t in leaves]
+
+
+@pytest.mark.parametrize("name", ["aggregate", "depthwise", "dense"])
+def test_numba_passes_match_the_torch_loops_and_do_not_depend_on_the_thread_count(name):
+    rows = 1200  # over 2 x PARALLEL_ROWS: the kernels split the rows between threads
+    idx = _index(16 if name == "aggregate" else 3, rows, seed=9)
+    idx[-1, :300] = 17  # many ranks pointing at one row: its gradient sums hundreds of terms
+    fn, inputs = {
+        "aggregate": (_rank_grad._RankAggregate.apply, (_double(rows, 64, seed=1), _double(rows, 64, seed=2))),
+        "depthwise": (_rank_grad._DepthwiseWindow.apply, (_double(rows, 48, seed=3), _double(48, 3, seed=4))),
+        "dense": (_rank_grad._DenseWindow.apply, (_double(rows, 3, 40, seed=5),)),
+    }[name]
+    reference = _passes(fn, inputs, idx, 2, "torch")
+    one, two = (_passes(fn, inputs, idx, threads, "numba") for threads in (1, 2))
+    for a, b in zip(one, two, strict=True):
+        assert torch.equal(a, b)  # each row's (and each channel's) sum in one order on any thread count
+    for got, want in zip(two, reference, strict=True):
+        assert got.shape == want.shape
+        scale = float(want.abs().max())
+        # float32 sums in another order: ~1e-6 of the largest entry; a lost rank or a wrong mask is far more
+        assert float((got - want).abs().max()) <= 1e-5 * scale
 
 
 def test_flat_index_offsets_each_sample_and_is_rank_major():

@@ -51,6 +51,28 @@ def test_loss_goes_down_on_a_fixed_batch(sim_dir, tmp_path, name, kwargs, lr):
     assert losses[-1] < 0.6 * losses[0]
 
 
+def test_a_cpu_training_step_searches_neighbours_on_the_grid_with_the_models_loss(monkeypatch):
+    from lidarinspect.models import segments
+
+    g = torch.Generator().manual_seed(3)
+    # points in general position: no two neighbours at equal distances, so both searches give the
+    # same rows (on simulated scans, quantised to 1 mm, tied ranks may come in another order)
+    batch = {"points": torch.rand(4, 64, 3, generator=g), "labels": torch.randint(0, 8, (4, 64), generator=g)}
+    batch["points"][1, 40:] = batch["points"][1, :24]  # a topped-up window's copies
+    torch.manual_seed(0)
+    model = create_model("robotnet", num_classes=8, in_channels=3, k=8)
+    calls = []
+    real = segments.grid_search
+    monkeypatch.setattr(segments, "grid_search", lambda *a: calls.append(1) or real(*a))
+    torch.manual_seed(1)  # the same dropout masks
+    grid = train_step(model, batch, torch.optim.SGD(model.parameters(), lr=0.0), make_loss())[0]
+    assert calls
+    monkeypatch.setattr(loop_mod, "search_for", lambda points: None)  # the model's torch.topk search
+    torch.manual_seed(1)
+    topk = train_step(model, batch, torch.optim.SGD(model.parameters(), lr=0.0), make_loss())[0]
+    assert len(calls) == 1 and grid == pytest.approx(topk, rel=1e-6)
+
+
 def test_pointnet_regularizer_enters_the_loss(sim_dir, tmp_path):
     cfg = _cfg(sim_dir, tmp_path)
     batch = next(iter(make_loader(build_data(cfg).train, cfg, shuffle=False)))

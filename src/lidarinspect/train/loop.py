@@ -43,7 +43,7 @@ from ..models.checkpoint import (
     save_checkpoint,
     save_state,
 )
-from ..models.segments import forward_distinct
+from ..models.segments import forward_distinct, search_for
 from ._data import DataBundle, build_data, inverse_frequency_weights, make_loader
 from ._log import CSVLog, EpochProgress
 from .config import TrainConfig, load_config
@@ -131,7 +131,8 @@ def train_step(model: nn.Module, batch: dict[str, Any], optimizer: torch.optim.O
         return math.nan, 0, 0
     model.train()
     optimizer.zero_grad(set_to_none=True)
-    logp = forward_distinct(model, points)  # repeated points evaluated once; same loss and gradients
+    # repeated points evaluated once (same loss and gradients); the kNN on the host grid on CPU
+    logp = forward_distinct(model, points, search=search_for(points))
     loss = loss_fn(logp.reshape(-1, logp.shape[-1]), labels.reshape(-1))
     if regularizer_weight and callable(getattr(model, "regularizer", None)):
         loss = loss + regularizer_weight * model.regularizer()
@@ -152,7 +153,7 @@ def validate(model: nn.Module, loader: Any, loss_fn: nn.Module, num_classes: int
         if max_batches is not None and b >= max_batches:
             break
         points, labels = batch["points"].to(device), batch["labels"].to(device)
-        logp = forward_distinct(model, points)
+        logp = forward_distinct(model, points, search=search_for(points))
         if bool((labels != IGNORE).any()):
             losses.append(float(loss_fn(logp.reshape(-1, logp.shape[-1]), labels.reshape(-1))))
         cm.update(logp.argmax(-1).reshape(-1).cpu(), labels.reshape(-1).cpu())

@@ -8,7 +8,10 @@ outputs are bit-identical to the plain loop), keep only their inputs, and in the
 recompute each rank's pair features once and add its gradient with one ``index_add_``.
 
 Used only while autograd records (training); inference, ``torch.export`` and ONNX keep the plain
-loops of :mod:`._robotnet_parts`.
+loops of :mod:`._robotnet_parts`. On CPU tensors (float32 or float64) the aggregation's forward
+and the three backwards run as Numba loop nests (:mod:`.._train_kernels`: each pass over the
+table once, the neighbour rows' gradients gathered rather than scattered); inside
+:func:`torch_loops`, or on other devices, the PyTorch loops below run.
 
 Shapes: R rows (points of the flattened batch), k ranks; the functions take the index rank-major,
 ``idx`` (k, R) int64 row indices, so each rank's index is contiguous.
@@ -16,11 +19,39 @@ Shapes: R rows (points of the flattened batch), k ranks; the functions take the 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import Any
 
 import torch
 
-__all__ = ["rank_aggregate", "depthwise_window", "dense_window", "flat_index"]
+from .. import _train_kernels
+
+__all__ = ["rank_aggregate", "depthwise_window", "dense_window", "flat_index", "torch_loops"]
+
+_TORCH_LOOPS = ContextVar("rank_grad_torch_loops", default=False)
+
+
+@contextmanager
+def torch_loops() -> Iterator[None]:
+    """Run the training passes as the PyTorch loops, not the Numba kernels (comparisons, tests)."""
+    token = _TORCH_LOOPS.set(True)
+    try:
+        yield
+    finally:
+        _TORCH_LOOPS.reset(token)
+
+
+def _kernels_take(*tensors: torch.Tensor) -> bool:
+    """Whether the Numba kernels run on these tensors: CPU, one float dtype of 32 or 64 bits."""
+    dtype = tensors[0].dtype
+    return (not _TORCH_LOOPS.get() and dtype in (torch.float32, torch.float64)
+            and all(t.device.type == "cpu" and t.dtype == dtype for t in tensors) and _train_kernels.available())
+
+
+def _np(t: torch.Tensor) -> Any:
+    return t.detach().contiguous().numpy()
 
 
 def flat_index(idx: torch.Tensor, n: int) -> torch.Tensor:
@@ -36,17 +67,23 @@ class _RankAggregate(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, neighbour: torch.Tensor, centre: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        ctx.kernels = _kernels_take(neighbour, centre)
+        ctx.save_for_backward(neighbour, centre, idx)
+        if ctx.kernels:
+            return torch.from_numpy(_train_kernels.aggregate(_np(neighbour), _np(centre), _np(idx)))
         width = neighbour.shape[1] // 2
         total = neighbour.new_zeros(neighbour.shape[0], width)
         for j in range(idx.shape[0]):
             pair = neighbour.index_select(0, idx[j]).sub_(centre).relu_()
             total.addcmul_(pair[:, :width], pair[:, width:])
-        ctx.save_for_backward(neighbour, centre, idx)
         return total
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None]:
         neighbour, centre, idx = ctx.saved_tensors
+        if ctx.kernels and _kernels_take(grad):
+            d_nb, d_ce = _train_kernels.aggregate_backward(_np(neighbour), _np(centre), _np(idx), _np(grad))
+            return torch.from_numpy(d_nb), torch.from_numpy(d_ce), None
         width = grad.shape[1]
         grad = grad.contiguous()
         d_neighbour = torch.zeros_like(neighbour)
@@ -79,6 +116,9 @@ class _DepthwiseWindow(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None]:
         x, weight, idx = ctx.saved_tensors
+        if _kernels_take(x, weight, grad):
+            d_x, d_w = _train_kernels.depthwise_backward(_np(x), _np(weight), _np(idx), _np(grad))
+            return torch.from_numpy(d_x), torch.from_numpy(d_w), None
         grad = grad.contiguous()
         d_x = torch.zeros_like(x)
         d_w = torch.empty_like(weight)
@@ -103,6 +143,8 @@ class _DenseWindow(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
         (idx,) = ctx.saved_tensors
+        if _kernels_take(grad):
+            return torch.from_numpy(_train_kernels.dense_backward(_np(idx), _np(grad), ctx.rows)), None
         grad = grad.contiguous()
         d_taps = grad.new_zeros(idx.shape[0], ctx.rows, grad.shape[1])
         for j in range(idx.shape[0]):
