@@ -112,7 +112,10 @@ def test_training_forward_and_gradients_match_the_plain_loops(distinct):
     points[1, 100:] = points[1, :50]  # copies, as a padded window has (the distinct row dedupes them)
     out_new, grads_new = _loss_and_grads(model, points, True, distinct)
     out_old, grads_old = _loss_and_grads(model, points, False, distinct)
-    assert torch.equal(out_new, out_old)  # the same loops, the same float operations
+    # the same loops, the same float operations (the aggregation's forward as a Numba kernel with
+    # fused multiply-adds, as PyTorch's vectorised addcmul: equal bit for bit on this project's
+    # CPU; 1e-5 allowed for CPUs where PyTorch's kernel does not fuse them)
+    assert float((out_new - out_old).abs().max()) <= 1e-5 * float(out_old.abs().max())
     assert grads_new.keys() == grads_old.keys()
     for name, g in grads_old.items():
         scale = float(g.abs().max()) or 1.0

@@ -10,7 +10,9 @@ recompute each rank's pair features once and add its gradient with one ``index_a
 Used only while autograd records (training); inference, ``torch.export`` and ONNX keep the plain
 loops of :mod:`._robotnet_parts`. On CPU tensors (float32 or float64) the aggregation's forward
 and the three backwards run as Numba loop nests (:mod:`.._train_kernels`: each pass over the
-table once, the neighbour rows' gradients gathered rather than scattered); inside
+table once, the neighbour rows' gradients gathered rather than scattered; the forward's
+multiply-adds fused as PyTorch's vectorised addcmul fuses them, bit for bit on this project's
+CPU, the backwards' sums in another order, ~1e-6 of the largest gradient); inside
 :func:`torch_loops`, or on other devices, the PyTorch loops below run.
 
 Shapes: R rows (points of the flattened batch), k ranks; the functions take the index rank-major,
