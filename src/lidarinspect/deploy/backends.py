@@ -67,7 +67,7 @@ class TorchBackend:
         from ..models._fused_net import FusedRobotNet
         from ..models._grid_knn import grid_rows
         from ..models.host_knn import kdtree_rows
-        from ..models.segments import forward_distinct
+        from ..models.segments import forward_distinct, grid_search
 
         if knn not in KNN_SEARCHES:
             raise ParameterError(f"knn must be one of {', '.join(KNN_SEARCHES)}, got {knn!r}")
@@ -77,8 +77,7 @@ class TorchBackend:
         self._fused_kernels = _fused.fused_kernels  # (imported here: deploy loads no torch until a backend is built)
         with self._fused():  # compiles (or loads) the kernels now; a missing Numba says so here
             pass
-        self._search = {"kdtree": kdtree_rows, "grid": self._grid}.get(knn)
-        self._grid_rows = grid_rows
+        self._search = {"kdtree": kdtree_rows, "grid": grid_search}.get(knn)  # grid: over torch's threads
         if knn == "grid":
             grid_rows(np.zeros((1, 3), np.float32), np.array([0, 1]), 1)  # compiles (or loads) the search now
         self._forward_distinct = forward_distinct
@@ -102,10 +101,6 @@ class TorchBackend:
             out = (self._forward_distinct(self.model, points, network=self._network, search=self._search)
                    if self.distinct else self.model(points))
         return out.float().cpu().numpy()
-
-    def _grid(self, xyz: np.ndarray, bounds: np.ndarray, k: int) -> np.ndarray:
-        """The grid kNN, its samples shared out over torch's threads."""
-        return self._grid_rows(xyz, bounds, k, workers=self._torch.get_num_threads())
 
     def _fused(self) -> Any:
         return self._fused_kernels(self.kernels == "numba")
