@@ -138,3 +138,33 @@ def test_inference_keeps_the_plain_loops(monkeypatch):
     with _robotnet_parts.autograd_loops():
         model(points).sum().backward()
     assert len(calls) == 3
+
+
+@pytest.mark.parametrize("name", ["depthwise", "dense"])
+def test_the_windows_training_forwards_are_the_torch_loops_operations(name):
+    """The depthwise and dense windows' training forwards run as Numba kernels doing the PyTorch
+    loops' products and sums in their order (a dense window's sums bit for bit; the depthwise
+    multiply-adds fused as PyTorch's vectorised addcmul fuses them, bit for bit on this
+    project's CPU: 1e-6 allowed for CPUs where it does not), on any thread count."""
+    rows = 1500
+    g = torch.Generator().manual_seed(11)
+    if name == "depthwise":
+        fn, inputs, idx = (_rank_grad._DepthwiseWindow.apply,
+                           (torch.randn(rows, 40, generator=g), torch.randn(40, 3, generator=g)), _index(3, rows, 4))
+    else:
+        fn, inputs, idx = _rank_grad._DenseWindow.apply, (torch.randn(rows, 5, 24, generator=g),), _index(5, rows, 5)
+    with _rank_grad.torch_loops():
+        want = fn(*inputs, idx)
+    before = torch.get_num_threads()
+    try:
+        got = []
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            got.append(fn(*inputs, idx))
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(got[0], got[1])
+    if name == "dense":
+        assert torch.equal(got[0], want)
+    else:
+        assert float((got[0] - want).abs().max()) <= 1e-6 * float(want.abs().max())

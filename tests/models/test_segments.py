@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 import torch
 
-from lidarinspect.models import create_model
+from lidarinspect.models import _train_kernels, create_model
 from lidarinspect.models._distinct import expand_copies
 from lidarinspect.models.segments import (
     Segments,
@@ -143,3 +145,40 @@ def test_max_gradient_goes_to_the_tied_points_only():
         assert float(x.grad.sum()) == pytest.approx(2 * 3)  # each sample's max passes its whole gradient
         assert torch.allclose(x.grad[0, :3], torch.full((3, 3), 1 / 3))
         assert torch.allclose(x.grad[0, 3:], torch.full((2, 3), 1 / 2))
+
+
+def _pooled(seg: Segments, x: torch.Tensor, grad: torch.Tensor, kernels: bool):
+    leaf = x.detach().clone().requires_grad_()
+    with contextlib.nullcontext() if kernels else _train_kernels.torch_loops():
+        out = seg.max(leaf)
+        out.backward(grad)
+    return out.detach(), leaf.grad
+
+
+def test_the_training_max_kernel_equals_scatter_reduce_with_ties_an_empty_sample_and_nan():
+    """Training on CPU pools with ``_train_kernels.segment_max``; its output and gradient are
+    scatter_reduce's bit for bit: ties share the gradient, a sample without points gives -inf and
+    passes nothing; NaN wins the maximum (the loss is then NaN, whatever the gradient)."""
+    sample = np.repeat([0, 1, 3], [40, 25, 30])  # sample 2 holds no point
+    seg = Segments.from_arrays(sample, np.ones(len(sample)), 4)
+    g = torch.Generator().manual_seed(3)
+    x = torch.relu(torch.randn(1, len(sample), 6, generator=g))  # many ties at 0
+    x[0, 5, 2] = x[0, 9, 2] = 7.0  # a tie at a positive maximum
+    grad = torch.randn(1, 4, 6, generator=g)
+    got, d_got = _pooled(seg, x, grad, kernels=True)
+    want, d_want = _pooled(seg, x, grad, kernels=False)
+    assert torch.equal(got, want) and bool((got[0, 2] == float("-inf")).all())
+    assert torch.equal(d_got, d_want)
+    assert float(d_got[0, 5, 2]) == float(d_got[0, 9, 2]) == pytest.approx(float(grad[0, 0, 2]) / 2)
+    assert float(d_got[0, :40].sum()) == pytest.approx(float(grad[0, 0].sum()), rel=1e-6)  # all of it, split
+    x[0, 50, 4] = float("nan")
+    got, _ = _pooled(seg, x, grad, kernels=True)
+    want, _ = _pooled(seg, x, grad, kernels=False)
+    assert bool(got[0, 1, 4].isnan()) and torch.equal(torch.nan_to_num(got), torch.nan_to_num(want))
+
+
+def test_the_training_max_kernel_gradient_is_exact():
+    sample = np.repeat([0, 1], [7, 5])
+    seg = Segments.from_arrays(sample, np.ones(12), 2)
+    x = torch.randn(1, 12, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1), requires_grad=True)
+    assert torch.autograd.gradcheck(seg.max, (x,))

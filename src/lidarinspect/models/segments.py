@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from . import _train_kernels
 from ._distinct import distinct_slots, expand_copies
 
 __all__ = ["Segments", "Search", "distinct_rows", "distinct_neighbours", "forward_distinct", "grid_search", "search_for"]
@@ -39,6 +40,7 @@ class Segments:
     weight: torch.Tensor  # (M, 1) float32 copies each point stands for
     total: torch.Tensor  # (S, 1) float32 points per sample, copies counted
     count: int  # S
+    bounds: np.ndarray | None = None  # (S + 1,) int64 where each sample starts in the row (from ``seg``)
 
     @classmethod
     def from_arrays(cls, seg: np.ndarray, weight: np.ndarray, count: int, device: Any = "cpu") -> Segments:
@@ -46,7 +48,8 @@ class Segments:
         weight = np.ascontiguousarray(weight, dtype=np.float32).reshape(-1)
         total = np.bincount(seg, weights=weight, minlength=count).astype(np.float32)  # (copy counts: exact)
         return cls(torch.as_tensor(seg, device=device), torch.as_tensor(weight, device=device).reshape(-1, 1),
-                   torch.as_tensor(total, device=device).reshape(-1, 1), int(count))
+                   torch.as_tensor(total, device=device).reshape(-1, 1), int(count),
+                   np.searchsorted(seg, np.arange(count + 1)).astype(np.int64))
 
     def mean(self, x: torch.Tensor) -> torch.Tensor:
         """Per-sample mean over its points, copies counted. Shapes: (1, M, C) → (1, S, C).
@@ -63,8 +66,16 @@ class Segments:
         return (out.index_add_(0, self.seg, rows * self.weight) / self.total).unsqueeze(0)
 
     def max(self, x: torch.Tensor) -> torch.Tensor:
-        """Per-sample maximum over its points. Shapes: (1, M, C) → (1, S, C)."""
+        """Per-sample maximum over its points. Shapes: (1, M, C) → (1, S, C).
+
+        Training on CPU (autograd recording, plain eager), one pass over the rows and a backward
+        that shares each maximum's gradient among its ties as ``scatter_reduce``'s does
+        (:func:`._train_kernels.segment_max`; its generic backward cost ~1 ms a pooling)."""
         rows = x[0]
+        if (rows.requires_grad and torch.is_grad_enabled() and _plain_eager() and _train_kernels.takes(rows)):
+            bounds = self.bounds if self.bounds is not None else \
+                np.searchsorted(self.seg.cpu().numpy(), np.arange(self.count + 1)).astype(np.int64)
+            return _SegmentMax.apply(rows, bounds).unsqueeze(0)
         # -inf, not torch.empty: scatter_reduce's backward splits the gradient among the elements
         # equal to the maximum, and with include_self=False it still compares ``out``'s initial
         # values, so uninitialised memory that happened to equal the maximum (often 0.0, a ReLU
@@ -76,6 +87,28 @@ class Segments:
     def spread(self, per_sample: torch.Tensor) -> torch.Tensor:
         """Each sample's value at each of its points. Shapes: (1, S, C) → (1, M, C)."""
         return per_sample[0].index_select(0, self.seg).unsqueeze(0)
+
+
+def _plain_eager() -> bool:
+    return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
+
+
+class _SegmentMax(torch.autograd.Function):
+    """:meth:`Segments.max` of the rows (M, C) between ``bounds`` (S + 1,) → (S, C)."""
+
+    @staticmethod
+    def forward(ctx: Any, rows: torch.Tensor, bounds: np.ndarray) -> torch.Tensor:
+        out = torch.from_numpy(_train_kernels.segment_max(rows.detach().contiguous().numpy(), bounds))
+        ctx.save_for_backward(rows, out)
+        ctx.bounds = bounds
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        rows, out = ctx.saved_tensors
+        d_x = _train_kernels.segment_max_backward(rows.detach().contiguous().numpy(), ctx.bounds,
+                                                  out.detach().numpy(), grad.detach().contiguous().numpy())
+        return torch.from_numpy(d_x), None
 
 
 def distinct_rows(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ outputs are bit-identical to the plain loop), keep only their inputs, and in the
 recompute each rank's pair features once and add its gradient with one ``index_add_``.
 
 Used only while autograd records (training); inference, ``torch.export`` and ONNX keep the plain
-loops of :mod:`._robotnet_parts`. On CPU tensors (float32 or float64) the aggregation's forward
+loops of :mod:`._robotnet_parts`. On CPU tensors (float32 or float64) the three forwards
 and the three backwards run as Numba loop nests (:mod:`.._train_kernels`: each pass over the
 table once, the neighbour rows' gradients gathered rather than scattered; the forward's
 multiply-adds fused as PyTorch's vectorised addcmul fuses them, bit for bit on this project's
@@ -21,9 +21,6 @@ Shapes: R rows (points of the flattened batch), k ranks; the functions take the 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-from contextvars import ContextVar
 from typing import Any
 
 import torch
@@ -32,24 +29,9 @@ from .. import _train_kernels
 
 __all__ = ["rank_aggregate", "depthwise_window", "dense_window", "flat_index", "torch_loops"]
 
-_TORCH_LOOPS = ContextVar("rank_grad_torch_loops", default=False)
-
-
-@contextmanager
-def torch_loops() -> Iterator[None]:
-    """Run the training passes as the PyTorch loops, not the Numba kernels (comparisons, tests)."""
-    token = _TORCH_LOOPS.set(True)
-    try:
-        yield
-    finally:
-        _TORCH_LOOPS.reset(token)
-
-
-def _kernels_take(*tensors: torch.Tensor) -> bool:
-    """Whether the Numba kernels run on these tensors: CPU, one float dtype of 32 or 64 bits."""
-    dtype = tensors[0].dtype
-    return (not _TORCH_LOOPS.get() and dtype in (torch.float32, torch.float64)
-            and all(t.device.type == "cpu" and t.dtype == dtype for t in tensors) and _train_kernels.available())
+#: run the training passes as the PyTorch loops below, not the Numba kernels (comparisons, tests)
+torch_loops = _train_kernels.torch_loops
+_kernels_take = _train_kernels.takes
 
 
 def _np(t: torch.Tensor) -> Any:
@@ -109,10 +91,12 @@ class _DepthwiseWindow(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, x: torch.Tensor, weight: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(x, weight, idx)
+        if _kernels_take(x, weight):
+            return torch.from_numpy(_train_kernels.depthwise(_np(x), _np(weight), _np(idx)))
         out = x.index_select(0, idx[0]) * weight[:, 0]
         for j in range(1, weight.shape[1]):
             out.addcmul_(x.index_select(0, idx[j]), weight[:, j])
-        ctx.save_for_backward(x, weight, idx)
         return out
 
     @staticmethod
@@ -135,11 +119,13 @@ class _DenseWindow(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, taps: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(idx)
+        ctx.rows = taps.shape[0]
+        if _kernels_take(taps):
+            return torch.from_numpy(_train_kernels.dense(_np(taps), _np(idx)))
         out = taps[:, 0].index_select(0, idx[0])
         for j in range(1, idx.shape[0]):
             out.add_(taps[:, j].index_select(0, idx[j]))
-        ctx.save_for_backward(idx)
-        ctx.rows = taps.shape[0]
         return out
 
     @staticmethod
