@@ -4,8 +4,9 @@
 #   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
-# About 1 hour 15 min on 2 cores (the catenary model's three stages ~40 min since stop 30's Numba training
-# passes, 93 min before; the building model ~31 min before them, not re-timed). Work files go to ${WORK:-runs/default_models}.
+# About an hour on 2 cores (stop 31's reruns: the catenary model's three stages 29.5 min, the building
+# model 20.1 min of training, plus simulation and evaluation; 93 + 31 min before stop 30's Numba training
+# passes). Work files go to ${WORK:-runs/default_models}.
 # `scripts/train_default_models.sh building` (or `catenary`) retrains only that model.
 set -euo pipefail
 ONLY=${1:-all}
