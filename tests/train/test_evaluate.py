@@ -316,6 +316,18 @@ def test_evaluate_command_writes_every_output(tmp_path):
     assert tta.exit_code == 0, tta.output
     rep_tta = json.loads((tmp_path / "tta" / "report.json").read_text())
     assert rep_tta["tta"] is True and rep_tta["predictions"] == rep["predictions"] and "mirrored" in tta.output
+    # --knn model: the model's own torch.topk search and eager loops (the default, grid, is the grid kNN and
+    # the fused kernels): the same neighbours up to points at equal distances, so the same scores here
+    exact = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "exact"), "--batch-size", "4",
+                                     "--device", "cpu", "--knn", "model"])
+    assert exact.exit_code == 0, exact.output
+    rep_exact = json.loads((tmp_path / "exact" / "report.json").read_text())
+    assert rep["knn"] == "grid" and rep_exact["knn"] == "model"
+    assert rep_exact["predictions"] == rep["predictions"]
+    agree = np.trace(np.array(rep_exact["matrix"])) - np.trace(np.array(rep["matrix"]))
+    assert abs(agree) <= 0.01 * rep["points"]
+    wrong = CliRunner().invoke(app, [str(ckpt), str(data), "--knn", "kdtree", "--out", str(tmp_path / "y")])
+    assert wrong.exit_code != 0 and "--knn" in str(wrong.exception) and not (tmp_path / "y").exists()
     # a split without scenes is a clear error, not an empty report
     bad = CliRunner().invoke(app, [str(ckpt), str(data), "--split", "train", "--out", str(tmp_path / "x")])
     assert bad.exit_code != 0 and not (tmp_path / "x").exists()
@@ -343,3 +355,20 @@ def test_mirror_tta_sums_the_evidence_of_the_sample_and_its_mirror_image():
     assert tta["predictions"] == plain["predictions"] == 2  # one fused prediction per point and sample
     with pytest.raises(ParameterError, match="may not mirror"):
         evaluate_model(LeansOnX(), [item], batch_size=1, schema=SCHEMA3, mirror=("xyz", "probs"))
+
+
+def test_the_grid_knn_and_fused_kernels_score_as_the_models_own_search():
+    """evaluate_model(knn="grid") (what `evaluate` runs on CPU) gives the report of knn="model" on
+    points without ties at equal distances: the same neighbours, the same loops' arithmetic."""
+    from lidarinspect.models import create_model
+
+    torch.manual_seed(0)
+    net = create_model("robotnet", num_classes=3, in_channels=3)
+    rng = np.random.default_rng(5)
+    items = [{"points": rng.random((96, 3)).astype(np.float32) * [3.0, 1.0, 2.0], "labels": rng.integers(0, 3, 96),
+              "index": np.arange(96) + 96 * (i % 2), "scene": "s"} for i in range(6)]
+    reports = {knn: evaluate_model(net, items, batch_size=4, schema=SCHEMA3, knn=knn) for knn in ("grid", "model")}
+    assert reports["grid"]["matrix"] == reports["model"]["matrix"]
+    assert reports["grid"]["miou"] == reports["model"]["miou"]
+    with pytest.raises(ParameterError, match="knn"):
+        evaluate_model(net, items, knn="kdtree")

@@ -104,6 +104,10 @@ def evaluate(
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation as `segment --tta`: each sample "
                                       "also mirrored across x, the evidence summed.")] = False,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
+    knn: Annotated[str, typer.Option(help="Neighbour search: grid (on CPU the grid kNN and fused kernels, as "
+                                          "training's validation and `segment` run them: fastest) or model (the "
+                                          "model's own torch.topk search, as the model cards were scored; the same "
+                                          "neighbours except the order of points at equal distances).")] = "grid",
 ) -> None:
     """Evaluate a checkpoint: precision, recall, IoU per class, MA, mIoU, OA (seed 000 §4.3)."""
     if split not in ("train", "val", "test"):
@@ -114,6 +118,8 @@ def evaluate(
         raise ParameterError(f"--num-workers must be >= 0, got {num_workers}")
     if device not in ("auto", "cpu", "cuda"):
         raise ParameterError(f"--device must be auto, cpu or cuda, got {device!r}")
+    if knn not in ("grid", "model"):
+        raise ParameterError(f"--knn must be grid or model, got {knn!r}")
     import torch
 
     if device == "auto":
@@ -132,9 +138,9 @@ def evaluate(
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
-                            mirror=tuple(contract["features"]) if tta else None)
+                            mirror=tuple(contract["features"]) if tta else None, knn=knn)
     name = _model_name(contract)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta,
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None, **report}
     title = f"{name}{' + mirrored (--tta)' if tta else ''} on {data} ({split})"
     paths = write_report(report, out, title=title)
