@@ -13,7 +13,8 @@ point once) and once with it and the grid kNN (``search_for``: what ``lidarinspe
 CPU since stop 30), and, for the training step, twice more with each distinct point once: the
 per-rank loops' written-out backward as PyTorch loops (``_rank_grad.torch_loops()``: stops 24–29;
 since stop 30 they run as Numba kernels, ``models._train_kernels``, and since stop 31 so do the
-windows' forwards and the per-sample max pooling; under ``torch_loops()`` those are PyTorch's too) and autograd recording the
+windows' forwards and the per-sample max pooling; under ``torch_loops()`` and ``autograd_loops()`` those
+are PyTorch's too) and autograd recording the
 loops step by step (``_robotnet_parts.autograd_loops()``, the training of before stop 24); the
 forms take turns batch by batch in this one process; every figure is the
 median over --repeats passes of the summed time for --batches batches. Also printed: the share of

@@ -38,7 +38,7 @@ import numpy as np
 from ..core.errors import MissingDependency
 from ._threads import jit_pair, parallel_parts, run
 
-__all__ = ["available", "takes", "torch_loops", "targets", "aggregate", "aggregate_backward", "depthwise",
+__all__ = ["available", "plain_eager", "takes", "torch_loops", "targets", "aggregate", "aggregate_backward", "depthwise",
            "depthwise_backward", "dense", "dense_backward", "segment_max", "segment_max_backward"]
 
 _JIT: dict[str, Any] = {}
@@ -60,6 +60,14 @@ def torch_loops() -> Iterator[None]:
         yield
     finally:
         _TORCH_LOOPS.reset(token)
+
+
+def plain_eager() -> bool:
+    """Neither traced (the legacy ONNX exporter), exported nor compiled: eager-only kernels (these,
+    ``embedding_bag``) may run; the traced forms keep plain PyTorch ops every backend maps well."""
+    import torch
+
+    return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
 
 
 def takes(*tensors: Any) -> bool:

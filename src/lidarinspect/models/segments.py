@@ -72,7 +72,7 @@ class Segments:
         that shares each maximum's gradient among its ties as ``scatter_reduce``'s does
         (:func:`._train_kernels.segment_max`; its generic backward cost ~1 ms a pooling)."""
         rows = x[0]
-        if (rows.requires_grad and torch.is_grad_enabled() and _plain_eager() and _train_kernels.takes(rows)):
+        if (rows.requires_grad and torch.is_grad_enabled() and _train_kernels.plain_eager() and _train_kernels.takes(rows)):
             bounds = self.bounds if self.bounds is not None else \
                 np.searchsorted(self.seg.cpu().numpy(), np.arange(self.count + 1)).astype(np.int64)
             return _SegmentMax.apply(rows, bounds).unsqueeze(0)
@@ -87,10 +87,6 @@ class Segments:
     def spread(self, per_sample: torch.Tensor) -> torch.Tensor:
         """Each sample's value at each of its points. Shapes: (1, S, C) → (1, M, C)."""
         return per_sample[0].index_select(0, self.seg).unsqueeze(0)
-
-
-def _plain_eager() -> bool:
-    return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
 
 
 class _SegmentMax(torch.autograd.Function):

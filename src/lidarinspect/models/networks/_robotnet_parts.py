@@ -24,6 +24,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from .. import _fused
+from .._train_kernels import plain_eager as _plain_eager
+from .._train_kernels import torch_loops
 from ..ops import gather
 from ..segments import Segments
 from ._rank_grad import dense_window, depthwise_window, rank_aggregate
@@ -53,22 +55,18 @@ def _graph_export() -> bool:
     return torch.compiler.is_exporting() and not _RANK_LOOPS.get()
 
 
-def _plain_eager() -> bool:
-    """Neither traced (the legacy ONNX exporter), exported nor compiled: eager-only kernels
-    (``embedding_bag``) may run; the traced forms keep plain gathers every backend maps well."""
-    return not (torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting())
-
-
 _AUTOGRAD_LOOPS = ContextVar("autograd_loops", default=False)
 
 
 @contextmanager
 def autograd_loops() -> Iterator[None]:
     """Let autograd record the per-rank loops step by step, as before the written-out backward
-    passes of :mod:`._rank_grad` (for comparisons: ``benchmarks/train_step_bench.py``, tests)."""
+    passes of :mod:`._rank_grad` (for comparisons: ``benchmarks/train_step_bench.py``, tests); the
+    per-sample max pooling then runs as PyTorch's too (:func:`.._train_kernels.torch_loops`)."""
     token = _AUTOGRAD_LOOPS.set(True)
     try:
-        yield
+        with torch_loops():
+            yield
     finally:
         _AUTOGRAD_LOOPS.reset(token)
 
