@@ -2,11 +2,12 @@
 
     python benchmarks/segment_bench.py [--km 10] [--rooms 3] [--laz-points 50000000] [--repeats 3]
         [--speed 1.0] [--dask] [--processes] [--knn grid,kdtree,torch] [--kernels fused,numba,torch] [--stream-frames 1000] [--backends torch,torch-compile] [--only catenary,laz]
+        [--catenary-models robotnet-catenary,old.safetensors]
         [--work runs/segment_bench]
 
 Cases, each in a fresh child process so its peak RSS is its own:
-  catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model, once per
-             --backends entry (the compiled backend's time includes its compilation;
+  catenary   a simulated --km catenary survey (LAS), the shipped robotnet-catenary model (or each of
+             --catenary-models: names or checkpoint files), once per --backends entry (the compiled backend's time includes its compilation;
              'torch-every-slot' is eager PyTorch evaluating the copies a short window is topped up
              with too, the way segment ran before it evaluated each distinct point once)
   building   a simulated building of --rooms rooms, the shipped robotnet-building model, once per
@@ -109,11 +110,12 @@ def _stream_head(survey: Path, frames: int, work: Path) -> Path:
 
 
 def _child(case: str, path: Path, out: Path, engine: str, frames: int, backend: str = "torch", batch: int = 8,
-           frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused") -> dict:
+           frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused", model: str = "auto") -> dict:
     from lidarinspect.segment import Segmenter, segment_file
 
     every_slot = backend == EVERY_SLOT
-    seg = Segmenter(threads=None, backend="torch" if every_slot else backend, batch_size=batch,
+    seg = Segmenter(model=model, threads=None,
+                    backend="torch" if every_slot else backend, batch_size=batch,
                     frame_stride=frame_stride if case != "stream" else "auto", knn=knn, kernels=kernels)
     if every_slot:  # eager, but every slot of a topped-up sample evaluated (the form before distinct points)
         seg.load("building" if case == "building" else "catenary")[1].distinct = False
@@ -180,41 +182,46 @@ def main() -> None:
                    "torch (torch.topk, the model's own), or several, comma-separated (each a case of its own)")
     p.add_argument("--kernels", default="fused", help="how the torch backend runs RobotNet: fused (the default), "
                    "numba (the per-rank loops only), torch, or several, comma-separated (each a case of its own)")
-    p.add_argument("--child", nargs=10, help=argparse.SUPPRESS)
+    p.add_argument("--catenary-models", default="auto",
+                   help="comma-separated models (shipped names or checkpoint files) for the catenary case, taking "
+                        "turns (default: the shipped robotnet-catenary)")
+    p.add_argument("--child", nargs=11, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        case, path, out, engine, frames, backend, batch, stride, knn, kernels = args.child
+        case, path, out, engine, frames, backend, batch, stride, knn, kernels, model = args.child
         from lidarinspect.cli.segment_cmd import parse_frame_stride
 
         print(json.dumps(_child(case, Path(path), Path(out), engine, int(frames), backend, int(batch),
-                                parse_frame_stride(stride), knn, kernels)))
+                                parse_frame_stride(stride), knn, kernels, model)))
         return
     paths = _prepare(args)
     sizes = [int(b) for b in args.batch_sizes.split(",")]
     knns = [(k, f) for k in args.knn.split(",") for f in args.kernels.split(",")]  # (knn, kernels) variants
     backends = args.backends.split(",")
-    cases = [("catenary", paths["catenary"], "local", b, n, k) for b in backends for n in sizes for k in knns]
-    cases += [("building", paths["building"], "local", b, n, knns[0]) for b in backends for n in sizes]
+    models = args.catenary_models.split(",")
+    cases = [("catenary", paths["catenary"], "local", b, n, k, m) for m in models for b in backends for n in sizes
+             for k in knns]
+    cases += [("building", paths["building"], "local", b, n, knns[0], "auto") for b in backends for n in sizes]
     if "laz" in paths:
-        cases.append(("laz", paths["laz"], "local", "torch", sizes[0], knns[0]))
+        cases.append(("laz", paths["laz"], "local", "torch", sizes[0], knns[0], "auto"))
     if args.dask:
-        cases.append(("dask", paths["catenary"], "dask", "torch", sizes[0], knns[0]))
+        cases.append(("dask", paths["catenary"], "dask", "torch", sizes[0], knns[0], "auto"))
     if args.processes:
-        cases += [("processes", paths["catenary"], "processes", b, sizes[0], k) for b in backends for k in knns]
+        cases += [("processes", paths["catenary"], "processes", b, sizes[0], k, "auto") for b in backends for k in knns]
     cases.append(("stream", _stream_head(paths["catenary"], args.stream_frames, args.work), "local", "torch", sizes[0],
-                  knns[0]))
+                  knns[0], "auto"))
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
     repeats = [1 if c[0] in ("laz", "stream") else args.repeats for c in cases]
     runs: list[list[dict]] = [[] for _ in cases]
     for r in range(max(repeats)):  # cases take turns run by run, so a slow spell hits them all alike
-        for i, (case, path, engine, backend, batch, (knn, kernels)) in enumerate(cases):
+        for i, (case, path, engine, backend, batch, (knn, kernels), model) in enumerate(cases):
             if r >= repeats[i]:
                 continue
-            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{kernels}_{r}.laz"
+            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{kernels}_m{models.index(model) if model in models else 0}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
                                   str(out), engine, str(args.stream_frames), backend, str(batch),
-                                  str(args.frame_stride), knn, kernels],
+                                  str(args.frame_stride), knn, kernels, model],
                                  capture_output=True, text=True, check=False)
             if res.returncode:
                 print(res.stderr[-2000:], file=sys.stderr)
@@ -223,12 +230,13 @@ def main() -> None:
     rows = []
     many_knn = len({k for k, _ in knns}) > 1
     many_kernels = len({f for _, f in knns}) > 1
-    for (case, _path, engine, backend, batch, (knn, kernels)), done in zip(cases, runs, strict=True):
+    for (case, _path, engine, backend, batch, (knn, kernels), model), done in zip(cases, runs, strict=True):
         secs = statistics.median(r["seconds"] for r in done)
         pts = done[0]["points"]
         name = backend if len(sizes) == 1 else f"{backend} x{batch}"
         name += f" knn={knn}" if many_knn else ""
         name += f" kernels={kernels}" if many_kernels else ""
+        name += f" model={Path(model).name}" if len(models) > 1 and case == "catenary" else ""
         rows.append((case, engine, pts, secs, max(r["rss_mb"] for r in done), done, name))
         print(f"{case:<9} {engine:<9} {name:<10} {pts:>11,} points  median {secs:8.2f} s  {pts / secs:>9,.0f} points/s  "
               f"real-time x{pts / secs / SICK_POINTS_PER_S:5.2f}  peak RSS {max(r['rss_mb'] for r in done):7.0f} MB"

@@ -100,3 +100,43 @@ def test_pretrained_model_segments_an_unseen_scene(tmp_path, name, kind, seed, e
     total = int(np.asarray(report["matrix"]).sum())
     assert total == report["points_scored"]
     assert report["miou"] >= floor, report["per_class"]
+
+
+def _script_stages(name: str) -> list[dict[str, str]]:
+    """The ``--flag value`` pairs of each ``lidarinspect train`` call that makes ``name`` in
+    scripts/train_default_models.sh (an array of shared flags, ``NAME=(train ...)``, included)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[2] / "scripts" / "train_default_models.sh").read_text(encoding="utf-8")
+    block = text[text.index(f"# -- {name}:"):]
+    block = block[: block.index("\nfi\n")].replace("\\\n", " ")
+    arrays: dict[str, dict[str, str]] = {}  # NAME=(train ...) -> its flags
+    stages = []
+    for line in block.splitlines():
+        flags = dict(re.findall(r"--([a-z-]+) (?!-)(\S+)", line))
+        array = re.match(r"(\w+)=\(train ", line.strip())
+        call = re.search(r"\$LI (?:\"\$\{(\w+)\[@\]\}\"|(train)) ", line)
+        if array:
+            arrays[array.group(1)] = flags
+        elif call and (call.group(2) or call.group(1) in arrays):
+            stages.append({**arrays.get(call.group(1) or "", {}), **flags})
+    return stages
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_training_script_makes_each_shipped_model_as_its_contract_says(name: str) -> None:
+    """scripts/train_default_models.sh is what the cards name to reproduce the shipped weights: its
+    last training call must be the run the shipped contract records, stage for stage."""
+    contract = load_pretrained(name).contract
+    stages = _script_stages(name)
+    recorded = contract.get("stages") or [contract["config"]]
+    assert stages and len(stages) == max(1, len(recorded))
+    last, cfg = stages[-1], contract["config"]
+    assert int(last["points"]) == cfg["points"] == contract["points_per_sample"]
+    assert int(last["epochs"]) == cfg["epochs"] and float(last["lr"]) == pytest.approx(cfg["lr"])
+    assert last.get("class-weights", "none") == cfg["class_weights"]
+    if "frames-per-window" in last:
+        assert int(last["frames-per-window"]) == cfg["frames_per_window"] == contract["normalization"]["frames_per_window"]
+    for flags, stage in zip(stages, recorded, strict=True):
+        if "epochs" in stage:
+            assert int(flags["epochs"]) == stage["epochs"] and float(flags["lr"]) == pytest.approx(stage["lr"])
