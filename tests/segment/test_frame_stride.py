@@ -51,7 +51,13 @@ def test_each_sample_holds_the_frames_of_one_sub_survey(slow_survey):
             groups.add(int(residue[0]))
             seen[np.unique(idx)] += 1
             extent.append(np.ptp(cloud.xyz[idx, 2]))
-        assert groups == set(range(m)) and seen.min() == 1 and seen.max() == 1  # every point in exactly one sample
+        # every point in a sample; in exactly one, unless its frame alone holds more than the model's
+        # points: such a frame is a window of its own, cut into several samples, the last topped up
+        # with copies of the frame's other points
+        ids, counts = np.unique(frames, return_counts=True)
+        crowded = np.isin(frames, ids[counts > plan.points])
+        assert groups == set(range(m)) and seen.min() == 1 and (seen[~crowded] == 1).all()
+        assert seen[crowded].max(initial=1) <= 2
         spans[m] = float(np.median(extent))
     # a sub-survey has 1/m of the frames, so a window of the same point budget spans ~m times the track
     assert spans[2] > 1.6 * spans[1] and spans[3] > 1.3 * spans[2]
