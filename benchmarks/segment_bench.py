@@ -218,7 +218,7 @@ def main() -> None:
         for i, (case, path, engine, backend, batch, (knn, kernels), model) in enumerate(cases):
             if r >= repeats[i]:
                 continue
-            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{kernels}_m{models.index(model) if model in models else 0}_{r}.laz"
+            out = args.work / f"out_{case}_{backend}_b{batch}_{knn}_{kernels}_c{i}_{r}.laz"
             res = subprocess.run([sys.executable, __file__, "--work", str(args.work), "--child", case, str(path),
                                   str(out), engine, str(args.stream_frames), backend, str(batch),
                                   str(args.frame_stride), knn, kernels, model],
