@@ -18,7 +18,7 @@ mkdir -p "$WORK"
 
 # -- robotnet-catenary: 20 (then 40) x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test -------------
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
-# early at 300 points, so a mast's window is one or two scans (stop 32: test mIoU 84.87 -> 87.99 %
+# early at 300 points, so a mast's window is mostly one scan (stop 32: test mIoU 84.87 -> 87.99 %
 # against the 512-point, 150-frame windows shipped before); three stages, each fine-tuning (--init)
 # the best epoch of the one before:
 #   1. 20 scenes, 30 epochs, lr 3e-3, sqrt-inverse-frequency class weights

@@ -130,7 +130,7 @@ def test_the_training_script_makes_each_shipped_model_as_its_contract_says(name:
     contract = load_pretrained(name).contract
     stages = _script_stages(name)
     recorded = contract.get("stages") or [contract["config"]]
-    assert stages and len(stages) == max(1, len(recorded))
+    assert len(stages) == len(recorded)
     last, cfg = stages[-1], contract["config"]
     assert int(last["points"]) == cfg["points"] == contract["points_per_sample"]
     assert int(last["epochs"]) == cfg["epochs"] and float(last["lr"]) == pytest.approx(cfg["lr"])
