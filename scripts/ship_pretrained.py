@@ -81,7 +81,7 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
 def training_stages(contract: dict[str, Any], path: Path | None) -> list[dict[str, Any]]:
     """The runs that made a checkpoint, oldest first: each fine-tuning run (``train --init``) and
     the runs its weights came from, followed through the ``init`` records while the checkpoints
-    (or the shipped model a chain starts from) can still be read."""
+    can still be read; a shipped model in the chain contributes the stages its contract recorded."""
     from lidarinspect.models.checkpoint import read_contract
     from lidarinspect.models.pretrained import resolve_checkpoint
     from lidarinspect.train import read_log
@@ -106,6 +106,8 @@ def training_stages(contract: dict[str, Any], path: Path | None) -> list[dict[st
             stages.append({"checkpoint": init["from"], "epoch": init.get("epoch"), "unreadable": True})
             break
         contract, path = read_contract(ckpt.path), ckpt.path
+        if contract.get("stages"):  # a shipped model: its card's stages, as it recorded them
+            return [*contract["stages"], *stages[::-1]]
     return stages[::-1]
 
 
