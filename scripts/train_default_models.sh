@@ -4,7 +4,7 @@
 #   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
-# About an hour on 2 cores (stop 32: the catenary model's three stages 32.4 min of training; stop 31's
+# About an hour on 2 cores (stop 33: the catenary model's three stages 33.5 min of training; stop 31's
 # building rerun 20.1 min; plus simulation and evaluation). Work files go to ${WORK:-runs/default_models}.
 # `scripts/train_default_models.sh building` (or `catenary`) retrains only that model.
 set -euo pipefail
@@ -16,14 +16,15 @@ WORK=${WORK:-runs/default_models}
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$WORK"
 
-# -- robotnet-catenary: 20 (then 40) x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test -------------
+# -- robotnet-catenary: 20 (then 80) x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test -------------
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
 # early at 300 points, so a mast's window is mostly one scan (stop 32: test mIoU 84.87 -> 87.99 %
 # against the 512-point, 150-frame windows shipped before); three stages, each fine-tuning (--init)
 # the best epoch of the one before:
 #   1. 20 scenes, 30 epochs, lr 3e-3, sqrt-inverse-frequency class weights
-#   2. 20 more scenes (40), 10 epochs, lr 1e-3, same weights
-#   3. the 40 scenes, 5 epochs, lr 5e-4, no class weights (stop 24: trades rare-class recall for precision)
+#   2. 60 more scenes (80), 5 epochs, lr 1e-3, same weights
+#   3. the 80 scenes, 3 epochs, lr 5e-4, no class weights (stop 24: trades rare-class recall for precision)
+# (stop 33: twice the scenes for half the epochs, the same time: validation 89.65 -> 90.39 %, test 87.99 -> 88.44 %)
 if [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
 $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CAT" > "$WORK/sim_catenary.log"
@@ -33,11 +34,11 @@ $LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CAT" >> 
 CAT_TRAIN=(train --data "$CAT" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
            --batch-size 16 --no-progress)
 $LI "${CAT_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-1"
-$LI simulate catenary --km 0.5 --seed 1020 --scenes 20 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
-$LI "${CAT_TRAIN[@]}" --epochs 10 --lr 0.001 --class-weights sqrt-inverse-frequency \
+$LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
+$LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
     --init "$WORK/robotnet-catenary-1/best.safetensors" --out "$WORK/robotnet-catenary-2"
 t0=$(date +%s)
-$LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.0005 --class-weights none \
+$LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0005 --class-weights none \
     --init "$WORK/robotnet-catenary-2/best.safetensors" --out "$WORK/robotnet-catenary"
 t1=$(date +%s)
 # --seconds: the last stage's wall time; the card lists every stage's (from their log.csv)
