@@ -10,7 +10,7 @@ surface its footprint touched (see :mod:`lidarinspect.sim.sick_lms511`), so a be
 dropper clamp while most of its energy comes from the messenger is labelled dropper and lies
 almost on the messenger. Prints, per class, how many points take less than half (and less than
 a quarter) of their energy from their own element: a floor on how ambiguous the labels are,
-whatever the model. A diagnostic: it wraps the simulator's private ``combine`` step.
+whatever the model. A diagnostic: it wraps the simulator's private ``combine`` step to see each beam's sub-ray hits.
 """
 
 from __future__ import annotations
@@ -36,18 +36,7 @@ def main() -> None:
 
     def recording(sensor, dist, face, normals, beam_dir, w, mesh):  # type: ignore[no-untyped-def]
         out = combine(sensor, dist, face, normals, beam_dir, w, mesh)
-        hit = (face >= 0) & (dist <= sensor.max_range)
-        r = np.where(hit, dist, np.inf)
-        fidx = np.where(hit, face, 0)
-        cos = np.abs(np.einsum("nkc,nc->nk", normals[fidx], beam_dir))
-        nearest = fidx[np.arange(len(r)), np.argmin(r, axis=1)]
-        group = hit & (r <= r.min(axis=1)[:, None] + sensor.echo_separation_m)
-        if not sensor.mixed_pixels:
-            group &= mesh.element[fidx] == mesh.element[nearest][:, None]
-        energy = np.where(group, w[None, :] * beams.REMISSION[mesh.label[fidx]] * cos, 0.0)
-        energy /= np.maximum(np.where(group, r, 1.0), 1.0) ** 2
-        own = (energy * (mesh.element[fidx] == mesh.element[nearest][:, None])).sum(axis=1)
-        share = own / np.maximum(energy.sum(axis=1), 1e-30)
+        share = beams.label_share(sensor, dist, face, normals, beam_dir, w, mesh)
         detected = np.isfinite(out[0])
         records.append((out[1][detected], share[detected]))
         return out

@@ -222,3 +222,29 @@ def test_returns_per_frame_bounded_by_beams() -> None:
     frames = s.scan(ceiling(5.0), Track(5.0), 1.0, seed=2)
     assert frames.n_beams == 181
     assert np.isfinite(frames.ranges).sum(axis=1).max() <= 181
+
+
+@pytest.mark.parametrize("mixed", [True, False])
+def test_label_share_is_the_labelled_elements_part_of_the_echo(mixed: bool) -> None:
+    from types import SimpleNamespace
+
+    from lidarinspect.sim import _lms511_beams as beams
+
+    sensor = SickLMS511(mixed_pixels=mixed, **QUIET)
+    mesh = SimpleNamespace(label=np.array([4, 0]), element=np.array([7, 9]))  # two faces, two elements
+    w = np.array([0.2, 0.4, 0.4])
+    dist = np.array([[5.0, 5.1, 5.1], [np.inf, np.inf, np.inf], [6.0, 6.0, 6.0]])
+    face = np.array([[0, 1, 1], [-1, -1, -1], [1, 1, 1]])
+    up = np.array([0.0, 1.0, 0.0])
+    normals = np.array([-up, -up])
+    beam_dir = np.tile(up, (3, 1))
+    share = beams.label_share(sensor, dist, face, normals, beam_dir, w, mesh)
+    _, label, element, _ = beams.combine(sensor, dist, face, normals, beam_dir, w, mesh)
+    assert label[0] == 4 and element[0] == 7  # the nearest surface names the point
+    e_near = 0.2 * beams.REMISSION[4] / 5.0**2
+    e_far = 0.8 * beams.REMISSION[0] / 5.1**2
+    assert share[0] == pytest.approx(e_near / (e_near + e_far) if mixed else 1.0)
+    if mixed:
+        assert share[0] < 0.5  # most of that beam's energy came from element 9
+    assert np.isnan(share[1]) and label[1] == 255
+    assert share[2] == pytest.approx(1.0)

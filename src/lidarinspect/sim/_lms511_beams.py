@@ -25,6 +25,7 @@ __all__ = [
     "frames_near_thin",
     "cast_frames",
     "combine",
+    "label_share",
 ]
 
 APERTURE = 0.013  # m, beam diameter at the front screen
@@ -126,16 +127,12 @@ def cast_frames(
     return out_r.reshape(shape), out_l.reshape(shape), out_e.reshape(shape), out_i.reshape(shape)
 
 
-def combine(
-    sensor: Any,
-    dist: np.ndarray,
-    face: np.ndarray,
-    normals: np.ndarray,
-    beam_dir: np.ndarray,
-    w: np.ndarray,
+def _first_echo(
+    sensor: Any, dist: np.ndarray, face: np.ndarray, normals: np.ndarray, beam_dir: np.ndarray, w: np.ndarray,
     mesh: LabelledMesh,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """First-echo range, nearest label / element and intensity per beam from its (n, K) sub-ray hits."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per beam of (n, K) sub-ray hits: ranges (inf where missed), face indices, the nearest
+    sub-ray's face, the first-echo mask, the sub-rays' signal and energy (0 outside the echo)."""
     hit = (face >= 0) & (dist <= sensor.max_range)
     r = np.where(hit, dist, np.inf)
     fidx = np.where(hit, face, 0)
@@ -151,6 +148,21 @@ def combine(
         group &= mesh.element[fidx] == mesh.element[f0][:, None]
     signal = np.where(group, w[None, :] * rem * cos, 0.0)
     energy = signal / np.maximum(np.where(group, r, 1.0), 1.0) ** 2
+    return r, fidx, f0, group, signal, energy
+
+
+def combine(
+    sensor: Any,
+    dist: np.ndarray,
+    face: np.ndarray,
+    normals: np.ndarray,
+    beam_dir: np.ndarray,
+    w: np.ndarray,
+    mesh: LabelledMesh,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """First-echo range, nearest label / element and intensity per beam from its (n, K) sub-ray hits."""
+    r, _, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    r0 = r.min(axis=1)
     e_sum = energy.sum(axis=1)
     detected = np.isfinite(r0) & (e_sum >= 0.10 / sensor.range_at_10pct_m**2)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -160,3 +172,22 @@ def combine(
     out_e = np.where(detected, mesh.element[f0], -1).astype(np.int32)
     out_i = np.where(detected, 255.0 * signal.sum(axis=1), 0.0).astype(np.float32)
     return out_r, out_l, out_e, out_i
+
+
+def label_share(
+    sensor: Any,
+    dist: np.ndarray,
+    face: np.ndarray,
+    normals: np.ndarray,
+    beam_dir: np.ndarray,
+    w: np.ndarray,
+    mesh: LabelledMesh,
+) -> np.ndarray:
+    """Per beam (same inputs as :func:`combine`): the share of its first-echo energy that came from
+    the element its label names (the nearest sub-ray's); 1 where the echo holds one element, NaN
+    where nothing was hit. A diagnostic (``scripts/label_share.py``), not part of the scan."""
+    _, fidx, f0, _, _, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    own = (energy * (mesh.element[fidx] == mesh.element[f0][:, None])).sum(axis=1)
+    total = energy.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, own / total, np.nan)
