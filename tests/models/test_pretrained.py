@@ -140,3 +140,25 @@ def test_the_training_script_makes_each_shipped_model_as_its_contract_says(name:
     for flags, stage in zip(stages, recorded, strict=True):
         if "epochs" in stage:
             assert int(flags["epochs"]) == stage["epochs"] and float(flags["lr"]) == pytest.approx(stage["lr"])
+
+
+def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
+    """scripts/ship_pretrained.py's stage list for a run started with ``--init robotnet-catenary``:
+    the shipped contract's own stages (its ancestors' checkpoints are not in the package), then the run."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[2] / "scripts" / "ship_pretrained.py"
+    spec = importlib.util.spec_from_file_location("ship_pretrained", path)
+    assert spec is not None and spec.loader is not None
+    ship = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ship)
+    shipped = load_pretrained("robotnet-catenary").contract["stages"]
+    run = {"config": {"epochs": 2, "lr": 1e-4, "class_weights": "none"}, "epoch": 1,
+           "data": {"scenes": {"train": ["a", "b", "c"]}}, "init": {"from": "robotnet-catenary"}}
+    stages = ship.training_stages(run, None)
+    assert len(shipped) >= 2
+    assert stages[:-1] == shipped
+    assert not any(st.get("unreadable") for st in stages)
+    assert stages[-1] == {"checkpoint": None, "epoch": 1, "epochs": 2, "lr": 1e-4, "class_weights": "none",
+                          "train_scenes": 3, "seconds": None}
