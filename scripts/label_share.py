@@ -2,15 +2,16 @@
 
     python scripts/label_share.py [--seeds 3000 3001 3002 3003] [--km 0.5]
 
-Simulates the catenary surveys of the given seeds (default: the held-out test scenes) (as ``lidarinspect simulate catenary`` does) and,
-for every detected beam, measures the share of its first-echo energy that came from the
+Simulates the catenary surveys of the given seeds as ``lidarinspect simulate catenary`` does
+(default: the held-out test scenes) and, for every detected beam, measures the share of its first-echo energy that came from the
 element whose label the point carries. The simulated LMS511 reports the energy-weighted mean
 range of all first-echo sub-rays (a *mixed pixel*) but labels the point with the *nearest*
 surface its footprint touched (see :mod:`lidarinspect.sim.sick_lms511`), so a beam that grazes a
 dropper clamp while most of its energy comes from the messenger is labelled dropper and lies
 almost on the messenger. Prints, per class, how many points take less than half (and less than
 a quarter) of their energy from their own element: a floor on how ambiguous the labels are,
-whatever the model. A diagnostic: it wraps the simulator's private ``combine`` step to see each beam's sub-ray hits.
+whatever the model. A diagnostic: it wraps the simulator's private ``combine`` step to see each
+beam's sub-ray hits.
 """
 
 from __future__ import annotations

@@ -130,9 +130,9 @@ def cast_frames(
 def _first_echo(
     sensor: Any, dist: np.ndarray, face: np.ndarray, normals: np.ndarray, beam_dir: np.ndarray, w: np.ndarray,
     mesh: LabelledMesh,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per beam of (n, K) sub-ray hits: ranges (inf where missed), face indices, the nearest
-    sub-ray's face, the first-echo mask, the sub-rays' signal and energy (0 outside the echo)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per beam of (n, K) sub-ray hits: ranges (inf where missed), the nearest range, face indices,
+    the nearest sub-ray's face, the first-echo mask, the sub-rays' signal and energy (0 outside the echo)."""
     hit = (face >= 0) & (dist <= sensor.max_range)
     r = np.where(hit, dist, np.inf)
     fidx = np.where(hit, face, 0)
@@ -148,7 +148,7 @@ def _first_echo(
         group &= mesh.element[fidx] == mesh.element[f0][:, None]
     signal = np.where(group, w[None, :] * rem * cos, 0.0)
     energy = signal / np.maximum(np.where(group, r, 1.0), 1.0) ** 2
-    return r, fidx, f0, group, signal, energy
+    return r, r0, fidx, f0, group, signal, energy
 
 
 def combine(
@@ -161,8 +161,7 @@ def combine(
     mesh: LabelledMesh,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """First-echo range, nearest label / element and intensity per beam from its (n, K) sub-ray hits."""
-    r, _, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
-    r0 = r.min(axis=1)
+    r, r0, _, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
     e_sum = energy.sum(axis=1)
     detected = np.isfinite(r0) & (e_sum >= 0.10 / sensor.range_at_10pct_m**2)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -186,7 +185,7 @@ def label_share(
     """Per beam (same inputs as :func:`combine`): the share of its first-echo energy that came from
     the element its label names (the nearest sub-ray's); 1 where the echo holds one element, NaN
     where nothing was hit. A diagnostic (``scripts/label_share.py``), not part of the scan."""
-    _, fidx, f0, _, _, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    _, _, fidx, f0, _, _, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
     own = (energy * (mesh.element[fidx] == mesh.element[f0][:, None])).sum(axis=1)
     total = energy.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
