@@ -40,6 +40,24 @@ def test_manifest_splits_and_no_clobber(tmp_path, capsys):
     assert (out / "catenary-s3.las").read_bytes() == before  # same seed, same survey
 
 
+
+def test_label_rule_moves_labels_not_points_and_is_recorded(tmp_path, capsys):
+    base = ["simulate", "catenary", "--km", "0.1", "--seed", "5", "--split", "test"]
+    assert main(base + ["-o", str(tmp_path / "near")]) == 0
+    assert main(base + ["--label-rule", "dominant", "-o", str(tmp_path / "dom")]) == 0
+    near, dom = io.read(tmp_path / "near" / "catenary-s5.las"), io.read(tmp_path / "dom" / "catenary-s5.las")
+    np.testing.assert_array_equal(near.points, dom.points)
+    changed = near.fields["label"] != dom.fields["label"]
+    assert 0 < changed.sum() < 0.05 * len(near)  # a few mixed-echo points, not the scan
+    (entry,) = list(read_manifest(tmp_path / "dom"))
+    assert entry.meta["label_rule"] == "dominant"
+    params = json.loads((tmp_path / "dom" / "catenary-s5.params.json").read_text())
+    assert params["meta"]["sensor"]["label_rule"] == "dominant"
+    capsys.readouterr()
+    assert main(base + ["--label-rule", "majority", "-o", str(tmp_path / "bad")]) == 2
+    assert "label_rule must be one of nearest, dominant" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
 def test_building_writes_scan_design_and_truth(tmp_path):
     out = tmp_path / "bld"
     assert main(["simulate", "building", "--stage", "0.5", "--rooms", "2", "--seed", "3", "-o", str(out)]) == 0

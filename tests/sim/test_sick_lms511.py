@@ -248,3 +248,46 @@ def test_label_share_is_the_labelled_elements_part_of_the_echo(mixed: bool) -> N
         assert share[0] < 0.5  # most of that beam's energy came from element 9
     assert np.isnan(share[1]) and label[1] == 255
     assert share[2] == pytest.approx(1.0)
+
+
+def test_dominant_label_rule_names_the_element_that_gave_most_of_the_echo() -> None:
+    from types import SimpleNamespace
+
+    from lidarinspect.sim import _lms511_beams as beams
+
+    mesh = SimpleNamespace(label=np.array([4, 0, 1]), element=np.array([7, 9, 3]))
+    w = np.array([0.2, 0.4, 0.4])
+    # beam 0: weak near element 7, strong element 9 behind; beam 1: element 3 in front with 0.6 of
+    # the weight, element 9 behind; beam 2: one range, element 9 with more weight than element 7;
+    # beam 3: element 9 alone
+    dist = np.array([[5.0, 5.1, 5.1], [5.0, 5.0, 5.2], [5.0, 5.0, 5.0], [6.0, 6.0, 6.0]])
+    face = np.array([[0, 1, 1], [2, 2, 1], [1, 1, 0], [1, 1, 1]])
+    up = np.array([0.0, 1.0, 0.0])
+    normals = np.array([-up, -up, -up])
+    beam_dir = np.tile(up, (4, 1))
+    nearest = SickLMS511(**QUIET)
+    dominant = SickLMS511(label_rule="dominant", **QUIET)
+    args = (dist, face, normals, beam_dir, w, mesh)
+    r_n, lab_n, el_n, i_n = beams.combine(nearest, *args)
+    r_d, lab_d, el_d, i_d = beams.combine(dominant, *args)
+    assert list(el_n) == [7, 3, 9, 9] and list(lab_n) == [4, 1, 0, 0]
+    assert list(el_d) == [9, 3, 9, 9] and list(lab_d) == [0, 1, 0, 0]
+    np.testing.assert_array_equal(r_n, r_d)  # the rule moves labels, never points or intensities
+    np.testing.assert_array_equal(i_n, i_d)
+    share = beams.label_share(dominant, *args)
+    assert share[0] > 0.5 and share[1] > 0.5 and share[3] == pytest.approx(1.0)
+    # a tie: element 7 at 5.1 m with a weight that makes up for 1/r² against element 3 at 5 m (equal
+    # remission): the nearer element wins, though element 7's sub-ray comes first
+    tie_w = np.array([0.5 * 5.1**2 / 5.0**2, 0.5])
+    tie = beams.combine(dominant, np.array([[5.1, 5.0]]), np.array([[0, 2]]), normals, beam_dir[:1], tie_w, mesh)
+    assert tie[2][0] == 3
+    unequal = beams.combine(dominant, np.array([[5.1, 5.0]]), np.array([[0, 2]]), normals, beam_dir[:1],
+                            tie_w * [1.01, 1.0], mesh)
+    assert unequal[2][0] == 7  # 1 % more weight: element 7 gave more
+
+
+def test_label_rule_is_checked_and_recorded() -> None:
+    with pytest.raises(ParameterError, match="label_rule"):
+        SickLMS511(label_rule="majority")
+    assert SickLMS511(label_rule="dominant").to_dict()["label_rule"] == "dominant"
+    assert SickLMS511().to_dict()["label_rule"] == "nearest"

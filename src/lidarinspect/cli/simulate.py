@@ -59,18 +59,22 @@ def catenary(
     speed: Annotated[float, typer.Option(help="Robot speed in m/s (25 Hz scans).")] = 1.0,
     average: Annotated[int, typer.Option(help="Frame averaging ±K (seed 000 §4.2) in the LAS output.")] = 0,
     split: _Split = None,
+    label_rule: Annotated[str, typer.Option(help="Label of a point whose footprint mixes elements: 'nearest' "
+                                            "surface (default) or 'dominant' (most echo energy).")] = "nearest",
     png: _Png = False,
     overwrite: _Overwrite = False,
 ) -> None:
     """Catenary surveys: `<name>.las` (labels, element ids), raw `<name>.frames.npz`, `<name>.params.json`."""
     from ..core.schema import CATENARY
     from ..io.manifest import SceneEntry, split_for_seed, update_manifest
+    from ..sim.sick_lms511 import SickLMS511
     from ..sim.survey import simulate_catenary_survey, write_catenary_survey
     from .main import _console
 
     _check(scenes, split, out, [f"catenary-s{seed + i}" for i in range(scenes)], overwrite)
     if km <= 0:
         raise ParameterError(f"--km must be positive, got {km}")
+    sensor = SickLMS511(label_rule=label_rule)
     out.mkdir(parents=True, exist_ok=True)
     rows, entries = [], []
     console = _console()
@@ -79,7 +83,7 @@ def catenary(
         name = f"catenary-s{s}"
         t0 = time.perf_counter()
         with console.status(f"simulating {name}: {km:g} km at {speed:g} m/s"):
-            survey = simulate_catenary_survey(km * 1000.0, s, speed_mps=speed, average=average)
+            survey = simulate_catenary_survey(km * 1000.0, s, speed_mps=speed, average=average, sensor=sensor)
             paths = write_catenary_survey(survey, out, name)
             if png:
                 from ..viewer.png import render_png
@@ -89,7 +93,7 @@ def catenary(
         entries.append(SceneEntry(
             id=name, cloud=paths["las"].name, split=sp, seed=s, points=len(survey.cloud),
             frames=paths["frames"].name, params=paths["params"].name, length_m=km * 1000.0,
-            meta={"speed_mps": speed, "average": average},
+            meta={"speed_mps": speed, "average": average, "label_rule": label_rule},
         ))
         rows.append({"id": name, "split": sp, "points": len(survey.cloud), "seconds": time.perf_counter() - t0,
                      "labels": survey.cloud.fields["label"]})

@@ -151,6 +151,29 @@ def _first_echo(
     return r, r0, fidx, f0, group, signal, energy
 
 
+def _label_face(
+    sensor: Any, r: np.ndarray, fidx: np.ndarray, f0: np.ndarray, group: np.ndarray, energy: np.ndarray,
+    mesh: LabelledMesh, chunk: int = 8192,
+) -> np.ndarray:
+    """The face whose label and element a beam's point takes: the nearest sub-ray's (``"nearest"``),
+    or, with ``label_rule="dominant"``, a face of the element that gave the echo most energy (ties:
+    the nearer element). Only beams whose echo mixes elements are looked at; (n,) face indices."""
+    if sensor.label_rule == "nearest":
+        return f0
+    el = mesh.element[fidx]
+    mixed = np.flatnonzero((group & (el != mesh.element[f0][:, None])).any(axis=1))
+    out = f0.copy()
+    for a in range(0, len(mixed), chunk):  # (m, K, K) per chunk: bounded memory
+        rows = mixed[a : a + chunk]
+        e, lab_el, g = energy[rows], el[rows], group[rows]
+        own = (e[:, None, :] * (lab_el[:, :, None] == lab_el[:, None, :])).sum(axis=2)
+        own = np.where(g, own, -1.0)
+        best = own >= own.max(axis=1, keepdims=True) * (1 - 1e-9)
+        k = np.argmin(np.where(best, r[rows], np.inf), axis=1)
+        out[rows] = fidx[rows, k]
+    return out
+
+
 def combine(
     sensor: Any,
     dist: np.ndarray,
@@ -160,15 +183,16 @@ def combine(
     w: np.ndarray,
     mesh: LabelledMesh,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """First-echo range, nearest label / element and intensity per beam from its (n, K) sub-ray hits."""
-    r, r0, _, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    """First-echo range, label / element (``sensor.label_rule``) and intensity per beam from its (n, K) sub-ray hits."""
+    r, r0, fidx, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    f_lab = _label_face(sensor, r, fidx, f0, group, energy, mesh)
     e_sum = energy.sum(axis=1)
     detected = np.isfinite(r0) & (e_sum >= 0.10 / sensor.range_at_10pct_m**2)
     with np.errstate(invalid="ignore", divide="ignore"):
         rng_out = (energy * np.where(group, r, 0.0)).sum(axis=1) / e_sum
     out_r = np.where(detected, rng_out, np.nan)
-    out_l = np.where(detected, mesh.label[f0], 255).astype(np.uint8)
-    out_e = np.where(detected, mesh.element[f0], -1).astype(np.int32)
+    out_l = np.where(detected, mesh.label[f_lab], 255).astype(np.uint8)
+    out_e = np.where(detected, mesh.element[f_lab], -1).astype(np.int32)
     out_i = np.where(detected, 255.0 * signal.sum(axis=1), 0.0).astype(np.float32)
     return out_r, out_l, out_e, out_i
 
@@ -183,10 +207,11 @@ def label_share(
     mesh: LabelledMesh,
 ) -> np.ndarray:
     """Per beam (same inputs as :func:`combine`): the share of its first-echo energy that came from
-    the element its label names (the nearest sub-ray's); 1 where the echo holds one element, NaN
-    where nothing was hit. A diagnostic (``scripts/label_share.py``), not part of the scan."""
-    _, _, fidx, f0, _, _, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
-    own = (energy * (mesh.element[fidx] == mesh.element[f0][:, None])).sum(axis=1)
+    the element its label names (under ``sensor.label_rule``); 1 where the echo holds one element,
+    NaN where nothing was hit. A diagnostic (``scripts/label_share.py``), not part of the scan."""
+    r, _, fidx, f0, group, _, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    f_lab = _label_face(sensor, r, fidx, f0, group, energy, mesh)
+    own = (energy * (mesh.element[fidx] == mesh.element[f_lab][:, None])).sum(axis=1)
     total = energy.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, own / total, np.nan)

@@ -46,7 +46,10 @@ separate echo, which the first-echo output drops). Its energy
 the range is the energy-weighted mean of the first-echo sub-ray ranges (a beam straddling
 an edge reports a range between the two surfaces: the "mixed pixel" of real scanners);
 the label and element id are those of the *nearest* sub-ray hit (the nearer surface), a
-choice that keeps thin objects' labels. With ``mixed_pixels=False`` only the sub-rays on
+choice that keeps thin objects' labels (``label_rule="nearest"``, the default). With
+``label_rule="dominant"`` they are those of the element that gave the echo most energy, so a
+point lying almost on the messenger because a dropper clamp only grazed its footprint is
+labelled messenger, as someone annotating the cloud by where its points lie would. With ``mixed_pixels=False`` only the sub-rays on
 the nearest *object* (element) are averaged, so no range falls between two objects. The point lies on the beam's nominal direction, so thin objects
 appear up to half a footprint wide, as in real data. ``footprint=False`` casts a single
 ideal ray per beam.
@@ -84,11 +87,13 @@ from .mesh import LabelledMesh
 from .raycast import Raycaster
 from .track import Track
 
-__all__ = ["SickLMS511", "OdometryNoise", "REMISSION", "VALID_SCAN_CONFIGS", "describe_odometry"]
+__all__ = ["SickLMS511", "OdometryNoise", "REMISSION", "VALID_SCAN_CONFIGS", "LABEL_RULES", "describe_odometry"]
 
 _FREQUENCIES = (25.0, 35.0, 50.0, 75.0, 100.0)
 _RESOLUTIONS = {0.1667: 1 / 6, 0.25: 0.25, 0.3333: 1 / 3, 0.5: 0.5, 0.6667: 2 / 3, 1.0: 1.0}
 _RATE_LIMIT = 150.0  # Hz per degree of resolution
+#: How a point's label is chosen when its footprint's first echo mixes elements.
+LABEL_RULES = ("nearest", "dominant")
 #: Every accepted (scan_hz, angular_resolution_deg) pair.
 VALID_SCAN_CONFIGS = tuple(
     (f, r) for f in _FREQUENCIES for r in _RESOLUTIONS if f / _RESOLUTIONS[r] <= _RATE_LIMIT + 1e-6
@@ -138,6 +143,8 @@ class SickLMS511:
         lateral_offset: sensor left of the track centreline (m).
         systematic, statistical: switch the two range-error parts.
         mixed_pixels, footprint, scan_skew: see the module docstring.
+        label_rule: ``"nearest"`` (the nearest surface in the footprint) or ``"dominant"`` (the
+            element that gave the first echo most energy); see the module docstring.
         echo_separation_m: surfaces closer than this form one (mixed) echo.
         range_at_10pct_m: detection range of a full beam on 10 % remission.
         intensity_noise: relative 1σ of the intensity.
@@ -160,6 +167,7 @@ class SickLMS511:
         echo_separation_m: float = 0.6,
         range_at_10pct_m: float = 40.0,
         intensity_noise: float = 0.03,
+        label_rule: str = "nearest",
     ) -> None:
         res_key = next((k for k in _RESOLUTIONS if abs(float(angular_resolution_deg) - k) < 2e-4), None)
         if res_key is None:
@@ -190,6 +198,8 @@ class SickLMS511:
             )
         if not (echo_separation_m > 0 and range_at_10pct_m > 0 and intensity_noise >= 0):
             raise ParameterError("echo_separation_m and range_at_10pct_m must be > 0, intensity_noise >= 0")
+        if label_rule not in LABEL_RULES:
+            raise ParameterError(f"label_rule must be one of {', '.join(LABEL_RULES)}, got {label_rule!r}")
         self.angular_resolution_deg = res_key
         self.scan_hz = hz
         self.fov_deg = fov
@@ -204,6 +214,7 @@ class SickLMS511:
         self.echo_separation_m = float(echo_separation_m)
         self.range_at_10pct_m = float(range_at_10pct_m)
         self.intensity_noise = float(intensity_noise)
+        self.label_rule = label_rule
         step = _RESOLUTIONS[res_key]
         n = int(math.floor(fov / step + 1e-6))
         self.angles_deg = 90.0 - n * step / 2 + step * np.arange(n + 1)
@@ -240,6 +251,7 @@ class SickLMS511:
             "echo_separation_m",
             "range_at_10pct_m",
             "intensity_noise",
+            "label_rule",
         )
         return {
             "model": "SICK LMS511-20100 PRO (HR)",
