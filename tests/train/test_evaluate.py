@@ -267,7 +267,7 @@ def test_bad_reports_and_failed_writes_leave_nothing(tmp_path):
 # -- the `evaluate` command ------------------------------------------------------------------------
 
 
-def _catenary_dataset(root, n_frames=12, per_frame=20, split="test"):
+def _catenary_dataset(root, n_frames=12, per_frame=20, split="test", meta=None):
     from lidarinspect import io
     from lidarinspect.core import PointCloud
     from lidarinspect.io.manifest import Manifest, SceneEntry, write_manifest
@@ -279,7 +279,7 @@ def _catenary_dataset(root, n_frames=12, per_frame=20, split="test"):
     label = (np.arange(n) % 8).astype(np.uint8)
     cloud = PointCloud.from_absolute(xyz, fields={"frame": frame, "label": label}, schema="catenary")
     io.write(cloud, root / "s.las")
-    write_manifest(Manifest("catenary", "catenary", [SceneEntry("s", "s.las", split, points=n)]), root)
+    write_manifest(Manifest("catenary", "catenary", [SceneEntry("s", "s.las", split, points=n, meta=meta or {})]), root)
     return n
 
 
@@ -332,6 +332,35 @@ def test_evaluate_command_writes_every_output(tmp_path):
     bad = CliRunner().invoke(app, [str(ckpt), str(data), "--split", "train", "--out", str(tmp_path / "x")])
     assert bad.exit_code != 0 and not (tmp_path / "x").exists()
 
+
+
+def test_evaluate_says_when_the_data_has_another_label_rule_than_training(tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from lidarinspect.cli.evaluate_cmd import evaluate
+    from lidarinspect.models import create_model
+    from lidarinspect.models.checkpoint import save_checkpoint
+
+    net = create_model("robotnet", num_classes=8, in_channels=3)
+    contract = {"model": {"name": "robotnet", "kwargs": {"num_classes": 8, "in_channels": 3}},
+                "schema": CATENARY.to_dict(), "features": ["xyz"], "points_per_sample": 64,
+                "normalization": {"dataset": "CatenaryWindows", "frames_per_window": 4, "stride": 2}}
+    ckpt = save_checkpoint(tmp_path / "best.safetensors", net, contract)  # no data.label_rule: "nearest"
+    app = typer.Typer()
+    app.command()(evaluate)
+    reports = {}
+    for rule in ("nearest", "dominant"):
+        data = tmp_path / rule
+        data.mkdir()
+        _catenary_dataset(data, meta={"label_rule": rule})
+        res = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / f"eval-{rule}"),
+                                       "--batch-size", "4", "--device", "cpu"])
+        assert res.exit_code == 0, res.output
+        reports[rule] = (res.output, json.loads((tmp_path / f"eval-{rule}" / "report.json").read_text()))
+    assert reports["nearest"][1]["label_rule"] == "nearest" and "note:" not in reports["nearest"][0]
+    assert reports["dominant"][1]["label_rule"] == "dominant"
+    assert "trained on 'nearest' labels but this split is labelled 'dominant'" in " ".join(reports["dominant"][0].split())
 
 def test_mirror_tta_sums_the_evidence_of_the_sample_and_its_mirror_image():
     class LeansOnX(ProbsAsFeatures):

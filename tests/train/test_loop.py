@@ -108,6 +108,7 @@ def test_fit_writes_log_and_checkpoints_with_their_contract(sim_dir, tmp_path):
     assert c["normalization"]["frame_spacing_m"] == pytest.approx(0.04, abs=1e-3)  # 1 m/s at 25 Hz
     assert c["data"]["scenes"] == {"train": ["cat-1"], "val": ["cat-2"], "test": []}
     assert c["data"]["source"] == "manifest" and c["data"]["kind"] == "catenary"
+    assert c["data"]["label_rule"] == "nearest"  # scenes written without a rule: the simulator's default
     assert c["metrics"]["best_val_miou"] == pytest.approx(res.best_miou)
     assert list(c["metrics"]["per_class_iou"]) == ckpt.schema.names
     assert c["config"]["augment"] == ["rotate", "jitter"]
@@ -120,6 +121,23 @@ def test_fit_writes_log_and_checkpoints_with_their_contract(sim_dir, tmp_path):
     with pytest.raises(ParameterError):
         load_checkpoint(res.last, expect_model="pointnet")
 
+
+
+def test_a_manifest_mixing_label_rules_is_refused(sim_dir, tmp_path):
+    import shutil
+
+    data = tmp_path / "mixed"
+    data.mkdir()
+    entries = []
+    for seed, split, rule in [(1, "train", "nearest"), (2, "val", "dominant")]:
+        shutil.copy(sim_dir / f"cat-{seed}.las", data)
+        entries.append(SceneEntry(f"cat-{seed}", f"cat-{seed}.las", split, seed, meta={"label_rule": rule}))
+    update_manifest(data, entries, "catenary", "catenary")
+    with pytest.raises(ParameterError, match=r"different label rules \(dominant: cat-2; nearest: cat-1\)"):
+        build_data(_cfg(data, tmp_path / "run"))
+    update_manifest(data, [SceneEntry("cat-2", "cat-2.las", "val", 2, meta={"label_rule": "nearest"})],
+                    "catenary", "catenary", replace=True)
+    assert build_data(_cfg(data, tmp_path / "run")).description["label_rule"] == "nearest"
 
 def test_resume_continues_and_equals_an_uninterrupted_run(sim_dir, tmp_path):
     kw = dict(model="pointnet", model_kwargs={}, epochs=3, augment=["rotate", "jitter", "dropout"], seed=3)

@@ -80,6 +80,15 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     return RoomBlocks(source, split, block_size=plan.block_size, stride=plan.stride, **common)
 
 
+def _label_rules(source: Any, split: str) -> set[str]:
+    """The simulated LMS511 label rules of a catenary manifest's ``split`` (``"nearest"`` where a scene
+    records none: written before the rule existed); empty for other data."""
+    if getattr(source, "kind", None) != "catenary":
+        return set()
+    metas = [getattr(e, "meta", None) for e in source.split(split)]
+    return {str(m.get("label_rule", "nearest")) for m in metas if isinstance(m, dict)}
+
+
 def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:
     """(model in eval mode on ``device``, contract) of a checkpoint."""
     from ..models.pretrained import resolve_checkpoint
@@ -140,8 +149,11 @@ def evaluate(
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None, knn=knn)
     name = _model_name(contract)
+    rules = _label_rules(dataset.source, split)
+    trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
     report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "knn": knn,
-              "block_stride": dataset.stride if hasattr(dataset, "block_size") else None, **report}
+              "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
+              "label_rule": ", ".join(sorted(rules)) or None, **report}
     title = f"{name}{' + mirrored (--tta)' if tta else ''} on {data} ({split})"
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")
@@ -151,3 +163,6 @@ def evaluate(
     console = Console(highlight=False)
     console.print(Markdown(report_markdown(report, title)))
     console.print(f"wrote {paths['json']}, {paths['csv']}, {paths['md']}, {png}")
+    if rules and trained is not None and rules != {trained}:
+        console.print(f"note: {name} was trained on '{trained}' labels but this split is labelled "
+                      f"'{report['label_rule']}' (`simulate catenary --label-rule`): the scores compare two rules")

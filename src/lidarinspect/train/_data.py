@@ -120,6 +120,24 @@ def _schema_of(source: Any, cfg: TrainConfig) -> ClassSchema:
     return schema
 
 
+def _label_rule(source: Any, where: Path) -> str | None:
+    """The simulated LMS511's label rule of a catenary manifest's scenes (scenes written before the
+    rule existed were ``"nearest"``); refuses a manifest that mixes rules. None for other data."""
+    if source.kind != "catenary":
+        return None
+    rules = {}
+    for split in SPLITS:
+        for e in source.split(split):
+            meta = getattr(e, "meta", None)
+            if isinstance(meta, dict):
+                rules.setdefault(str(meta.get("label_rule", "nearest")), []).append(e.id)
+    if len(rules) > 1:
+        seen = "; ".join(f"{r}: {', '.join(ids[:3])}{' …' if len(ids) > 3 else ''}" for r, ids in sorted(rules.items()))
+        raise ParameterError(f"{where}: its scenes were simulated with different label rules ({seen}); "
+                             "simulate each rule into its own folder")
+    return next(iter(rules), None)
+
+
 def build_data(cfg: TrainConfig) -> DataBundle:
     """Open the data of ``cfg`` and build the train (augmented) and validation datasets."""
     source, source_kind = open_source(cfg)
@@ -166,6 +184,9 @@ def build_data(cfg: TrainConfig) -> DataBundle:
         "dataset": dataset, "val_split": cfg.val_split if val is not None else None,
         "scenes": {s: [e.id for e in source.split(s)] for s in SPLITS},
     }
+    rule = _label_rule(source, where)
+    if rule is not None:
+        description["label_rule"] = rule
     return DataBundle(source, source_kind, schema, dataset, features, train, val, norm, description)
 
 
