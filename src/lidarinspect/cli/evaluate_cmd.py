@@ -80,15 +80,6 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     return RoomBlocks(source, split, block_size=plan.block_size, stride=plan.stride, **common)
 
 
-def _label_rules(source: Any, split: str) -> set[str]:
-    """The simulated LMS511 label rules of a catenary manifest's ``split`` (``"nearest"`` where a scene
-    records none: written before the rule existed); empty for other data."""
-    if getattr(source, "kind", None) != "catenary":
-        return set()
-    metas = [getattr(e, "meta", None) for e in source.split(split)]
-    return {str(m.get("label_rule", "nearest")) for m in metas if isinstance(m, dict)}
-
-
 def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:
     """(model in eval mode on ``device``, contract) of a checkpoint."""
     from ..models.pretrained import resolve_checkpoint
@@ -149,7 +140,9 @@ def evaluate(
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None, knn=knn)
     name = _model_name(contract)
-    rules = _label_rules(dataset.source, split)
+    from ..train._data import scene_label_rules
+
+    rules = set(scene_label_rules(dataset.source, [split]))
     trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
     report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,

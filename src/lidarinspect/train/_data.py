@@ -120,23 +120,28 @@ def _schema_of(source: Any, cfg: TrainConfig) -> ClassSchema:
     return schema
 
 
-def _label_rule(source: Any, where: Path) -> str | None:
-    """The simulated LMS511's label rule of a catenary manifest's scenes (scenes written before the
-    rule existed were ``"nearest"``); refuses a manifest that mixes rules. None for other data."""
+def scene_label_rules(source: Any, splits: Any = SPLITS) -> dict[str, list[str]]:
+    """Scene ids of a catenary manifest's ``splits`` by the simulated LMS511's label rule (scenes
+    written before the rule existed count as ``"nearest"``); empty for other data."""
+    rules: dict[str, list[str]] = {}
     if source.kind != "catenary":
-        return None
-    rules = {}
-    for split in SPLITS:
+        return rules
+    for split in splits:
         for e in source.split(split):
             meta = getattr(e, "meta", None)
             if isinstance(meta, dict):
                 rules.setdefault(str(meta.get("label_rule", "nearest")), []).append(e.id)
+    return rules
+
+
+def _label_rule(source: Any, where: Path) -> str | None:
+    """The one label rule of a catenary manifest's scenes; refuses a manifest that mixes rules."""
+    rules = scene_label_rules(source)
     if len(rules) > 1:
         seen = "; ".join(f"{r}: {', '.join(ids[:3])}{' …' if len(ids) > 3 else ''}" for r, ids in sorted(rules.items()))
         raise ParameterError(f"{where}: its scenes were simulated with different label rules ({seen}); "
                              "simulate each rule into its own folder")
     return next(iter(rules), None)
-
 
 def build_data(cfg: TrainConfig) -> DataBundle:
     """Open the data of ``cfg`` and build the train (augmented) and validation datasets."""
