@@ -24,12 +24,14 @@ from lidarinspect.core.schema import ClassSchema
 from lidarinspect.models import load_checkpoint, save_checkpoint
 from lidarinspect.models.complexity import count_parameters
 from lidarinspect.models.pretrained import PRETRAINED_DIR, pretrained_info
-from lidarinspect.train.evaluate import evaluate_model
+from lidarinspect.models.refine import DROPPER, MESSENGER
+from lidarinspect.train.evaluate import dropper_refiner, evaluate_model
 from lidarinspect.train.report import report_markdown
 
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
-                  eval_seconds: float, command: str, threads: int, tta: dict[str, Any] | None = None) -> str:
+                  eval_seconds: float, command: str, threads: int, tta: dict[str, Any] | None = None,
+                  variants: dict[str, dict[str, Any]] | None = None) -> str:
     cfg = contract.get("config") or {}
     data = contract.get("data") or {}
     scenes = data.get("scenes") or {}
@@ -63,12 +65,16 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         "", "## Held-out test metrics (every point of every test scene scored)", "",
         report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
     ]
-    if tta is not None:
+    sections = {"With test-time mirroring (`segment --tta`, `evaluate --tta`; twice the model time)": tta}
+    sections.update(variants or {})
+    for title, rep in sections.items():
+        if rep is None:
+            continue
         lines += [
-            "## With test-time mirroring (`segment --tta`, `evaluate --tta`; twice the model time)", "",
-            f"mIoU {100 * tta['miou']:.2f} %, mean precision {100 * tta['mean_precision']:.2f} %, "
-            f"MA {100 * tta['mean_accuracy']:.2f} %, OA {100 * tta['overall_accuracy']:.2f} % on the same scenes; per class IoU: "
-            + ", ".join(f"{c['name']} {100 * c['iou']:.2f}" for c in tta["per_class"] if c["iou"] is not None) + ".", "",
+            f"## {title}", "",
+            f"mIoU {100 * rep['miou']:.2f} %, mean precision {100 * rep['mean_precision']:.2f} %, "
+            f"MA {100 * rep['mean_accuracy']:.2f} %, OA {100 * rep['overall_accuracy']:.2f} % on the same scenes; per class IoU: "
+            + ", ".join(f"{c['name']} {100 * c['iou']:.2f}" for c in rep["per_class"] if c["iou"] is not None) + ".", "",
         ]
     lines += [
         "## Limits",
@@ -145,21 +151,30 @@ def main() -> None:
     t0 = time.perf_counter()
     test = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema)
     eval_seconds = time.perf_counter() - t0
-    tta = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, mirror=tuple(ckpt.contract["features"]))
+    mirror = tuple(ckpt.contract["features"])
+    tta = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, mirror=mirror)
+    variants, more = {}, {}
+    if all(n in ckpt.schema.names for n in (DROPPER, MESSENGER)):  # a catenary model: segment --refine's rule too
+        refine = dropper_refiner(dataset, ckpt.schema, float(ckpt.contract["normalization"].get("frame_spacing_m", 0.04)))
+        more["test_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, refine=refine)
+        more["test_tta_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema,
+                                                 mirror=mirror, refine=refine)
+        variants = {"With the vertical-dropper refinement (`segment --refine`, `evaluate --refine`)": more["test_refine"],
+                    "With both (`--tta --refine`)": more["test_tta_refine"]}
     contract = dict(ckpt.contract)
     for key in ("format", "version", "versions"):
         contract.pop(key, None)
     keep = {k: test[k] for k in ("overall_accuracy", "mean_accuracy", "mean_precision", "miou", "per_class",
                                  "points_scored")}
     contract["metrics"] = {**(contract.get("metrics") or {}), "test": keep,
-                           "test_tta": {k: tta[k] for k in keep}}
+                           "test_tta": {k: tta[k] for k in keep}, **{n: {k: r[k] for k in keep} for n, r in more.items()}}
     contract["stages"] = training_stages(ckpt.contract, args.checkpoint)
     contract["pretrained"] = {"name": args.name, "train_seconds": round(args.seconds, 1),
                               "command": args.command}
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
     out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
     card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds,
-                         args.command, args.threads, tta)
+                         args.command, args.threads, tta, variants)
     tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
     tmp.write_text(card, encoding="utf-8")
     tmp.replace(PRETRAINED_DIR / f"{args.name}.md")

@@ -316,6 +316,12 @@ def test_evaluate_command_writes_every_output(tmp_path):
     assert tta.exit_code == 0, tta.output
     rep_tta = json.loads((tmp_path / "tta" / "report.json").read_text())
     assert rep_tta["tta"] is True and rep_tta["predictions"] == rep["predictions"] and "mirrored" in tta.output
+    ref = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "ref"), "--batch-size", "4",
+                                   "--device", "cpu", "--refine"], env={"COLUMNS": "200"})
+    assert ref.exit_code == 0, ref.output
+    rep_ref = json.loads((tmp_path / "ref" / "report.json").read_text())
+    assert rep["refine"] is False and rep_ref["refine"] is True and "refined (--refine)" in ref.output
+    assert rep_ref["predictions"] == rep["predictions"] and rep_ref["points"] == rep["points"]
     # --knn model: the model's own torch.topk search and eager loops (the default, grid, is the grid kNN and
     # the fused kernels): the same neighbours up to points at equal distances, so the same scores here
     exact = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "exact"), "--batch-size", "4",
@@ -401,3 +407,48 @@ def test_the_grid_knn_and_fused_kernels_score_as_the_models_own_search():
     assert reports["grid"]["miou"] == reports["model"]["miou"]
     with pytest.raises(ParameterError, match="knn"):
         evaluate_model(net, items, knn="kdtree")
+
+
+def test_a_refiner_post_processes_each_scene_before_it_is_scored():
+    calls, seen = [], {}
+
+    def to_label_c(scene, index, pred):
+        calls.append((scene, index.tolist(), pred.tolist()))
+        return np.where(index == 0, 2, pred)  # point 0 of every scene becomes class c
+
+    rep = evaluate_model(ProbsAsFeatures(), DATASET, batch_size=2, schema=SCHEMA3, refine=to_label_c,
+                         on_scene=lambda s, i, p, lab: seen.setdefault(s, p.tolist()))
+    assert [c[0] for c in calls] == ["a", "b"] and calls[0][1] == [0, 1, 2, 3, 4, 5]
+    assert calls[0][2][:5] == [0, 1, 1, 2, 1]  # the fused argmax goes in
+    assert seen["a"][0] == 2 and seen["b"][0] == 2  # what the refiner returned is what is scored
+    plain = np.array(evaluate_model(ProbsAsFeatures(), DATASET, batch_size=2, schema=SCHEMA3)["matrix"])
+    moved = plain.copy()
+    moved[0, 0] -= 1  # a/0: truth a, was a, now c
+    moved[0, 2] += 1
+    assert np.array(rep["matrix"]).tolist() == moved.tolist()  # b/0 (truth c) was c already
+
+
+def test_dropper_refiner_applies_the_segment_rule_to_each_scene_of_a_dataset(tmp_path):
+    from lidarinspect import io
+    from lidarinspect.core import PointCloud
+    from lidarinspect.core.schema import get_schema
+    from lidarinspect.data import CatenaryWindows
+    from lidarinspect.io.manifest import Manifest, SceneEntry, write_manifest
+    from lidarinspect.models.refine import vertical_droppers
+    from lidarinspect.train.evaluate import dropper_refiner
+
+    rng = np.random.default_rng(3)
+    frame = np.repeat(np.arange(6, dtype=np.int32), 10)
+    xyz = np.column_stack([rng.uniform(-0.3, 0.3, 60), rng.uniform(5.2, 6.6, 60), 0.04 * frame])
+    cloud = PointCloud(xyz, fields={"frame": frame, "label": np.zeros(60, np.uint8)}, schema="catenary")
+    io.write(cloud, tmp_path / "s.las")
+    write_manifest(Manifest("catenary", "catenary", [SceneEntry("s", "s.las", "test", points=60)]), tmp_path)
+    ds = CatenaryWindows(tmp_path, "test", points=16, frames_per_window=2)
+    pred = rng.choice([1, 4, 0], size=60, p=[0.2, 0.6, 0.2])
+    index = np.arange(5, 60)  # points never drawn into a sample are left out
+    back = io.read(tmp_path / "s.las")
+    got = dropper_refiner(ds, get_schema("catenary"))("s", index, pred[index])
+    want = vertical_droppers(back.xyz[index], frame[index], pred[index], get_schema("catenary"))
+    assert np.array_equal(got, want) and not np.array_equal(got, pred[index])
+    with pytest.raises(ParameterError, match="needs a catenary model"):
+        dropper_refiner(ds, get_schema("s3dis"))

@@ -103,6 +103,9 @@ def evaluate(
     num_workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 0,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation as `segment --tta`: each sample "
                                       "also mirrored across x, the evidence summed.")] = False,
+    refine: Annotated[bool, typer.Option("--refine", help="Score the labels `segment --refine` gives: messenger "
+                                         "points right above a dropper point of their scan frame become dropper "
+                                         "(catenary models).")] = False,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     knn: Annotated[str, typer.Option(help="Neighbour search: grid (on CPU the grid kNN and fused kernels, as "
                                           "training's validation and `segment` run them: fastest) or model (the "
@@ -127,7 +130,7 @@ def evaluate(
     elif device == "cuda" and not torch.cuda.is_available():
         raise ParameterError("--device cuda: no CUDA device is available; use --device cpu")
     from ..core.schema import get_schema
-    from ..train.evaluate import evaluate_model
+    from ..train.evaluate import dropper_refiner, evaluate_model
     from ..train.plots import plot_confusion
     from ..train.report import report_markdown, write_report
 
@@ -137,17 +140,19 @@ def evaluate(
     if len(dataset) == 0:
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
+    spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
-                            mirror=tuple(contract["features"]) if tta else None, knn=knn)
+                            mirror=tuple(contract["features"]) if tta else None, knn=knn,
+                            refine=dropper_refiner(dataset, schema, spacing) if refine else None)
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 
     rules = set(scene_label_rules(dataset.source, [split]))
     trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "knn": knn,
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
               "label_rule": ", ".join(sorted(rules)) or None, **report}
-    title = f"{name}{' + mirrored (--tta)' if tta else ''} on {data} ({split})"
+    title = f"{name}{' + mirrored (--tta)' if tta else ''}{' + refined (--refine)' if refine else ''} on {data} ({split})"
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")
     from rich.console import Console

@@ -72,6 +72,9 @@ def segment(
     emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames (latency vs CPU).")] = 2,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
                                       "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
+    refine: Annotated[bool, typer.Option("--refine", help="Catenary models: messenger points right above a "
+                                         "dropper point of their scan frame become dropper (droppers hang vertically; "
+                                         "held-out test scenes: dropper IoU 64.51 -> 72.37 %, mIoU 88.43 -> 89.43 %).")] = False,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "
@@ -90,7 +93,7 @@ def segment(
         if frame_stride not in ("1", "auto"):
             raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
         _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta, knn,
-                kernels)
+                kernels, refine)
         return
     if not inputs:
         raise ParameterError("give at least one input file (or --stream SOURCE)")
@@ -107,7 +110,7 @@ def segment(
         raise ParameterError(f"--workers must be >= 1, got {workers}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
                     tta=tta, block_stride=parse_block_stride(block_stride),
-                    frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels)
+                    frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels, refine=refine)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":
@@ -214,7 +217,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
             threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False,
-            knn: str = "grid", kernels: str = "fused") -> None:
+            knn: str = "grid", kernels: str = "fused", refine: bool = False) -> None:
     import json
 
     from rich.console import Console
@@ -225,7 +228,7 @@ def _stream(source: str, out: Path | None, model: str, backend: str, batch_size:
     if out is None or out.suffix.lower() not in (".las", ".laz"):
         raise ParameterError("--stream writes a LAS or LAZ file: give -o OUT.las or OUT.laz")
     seg = Segmenter(model=model, scene="catenary", backend=backend, batch_size=batch_size, seed=seed, threads=threads,
-                    tta=tta, knn=knn, kernels=kernels)
+                    tta=tta, knn=knn, kernels=kernels, refine=refine)
     summary = stream_to_file(open_source(source, realtime=realtime, speed=speed), out, seg, emit_every)
     lat = summary["latency_ms"]
     Console(highlight=False).print(

@@ -23,6 +23,7 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..deploy import ALIASES, BACKENDS, KERNELS, KNN_BACKENDS, KNN_SEARCHES, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
+from ..models.refine import check_refinable, vertical_droppers
 from ..preprocess.features import mirror_x, model_features
 from ._plan import SamplingPlan, check_frame_stride
 from ._samples import block_samples, window_samples
@@ -90,6 +91,12 @@ class Segmenter:
             follows a robot that changes speed and no chunk or tile boundary changes it; 1 for a
             model whose contract does not record its ``frame_spacing_m``, and in streaming.
             Block (building) models are not affected.
+        refine: relabel as dropper the points labelled messenger that lie in the same scan frame
+            right above a point labelled dropper (droppers hang vertically; the top clamp sits within
+            the range noise of its messenger: :mod:`lidarinspect.models.refine`). On the held-out
+            catenary test scenes the shipped model's dropper IoU rose from 64.51 to 72.37 % and its
+            mIoU from 88.43 to 89.43 %. Catenary models only (a model without 'dropper' and
+            'catenary wire' classes is refused).
         knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
             :class:`lidarinspect.deploy.TorchBackend`): ``"grid"`` (the default: a grid of cells
             per sample, exact; ~4× faster than the KD-tree on catenary windows, ~2× on building
@@ -109,7 +116,8 @@ class Segmenter:
     def __init__(self, model: str = "auto", scene: str | None = None, backend: str = "torch",
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
-                 frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused") -> None:
+                 frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused",
+                 refine: bool = False) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -125,7 +133,7 @@ class Segmenter:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
         self.batch_size, self.seed, self.threads, self.frame_spacing = int(batch_size), int(seed), threads, frame_spacing
-        self.tta = bool(tta)
+        self.tta, self.refine = bool(tta), bool(refine)
         if block_stride is not None and block_stride != "auto" and not (
                 isinstance(block_stride, int | float) and block_stride > 0):
             raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
@@ -143,6 +151,8 @@ class Segmenter:
             spec = default_pretrained(SCENES[scene])
         if spec not in self._loaded:
             ckpt = resolve_checkpoint(spec)
+            if self.refine:
+                check_refinable(ckpt.schema)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride))
             name = ALIASES.get(self.backend_name, self.backend_name)
@@ -234,5 +244,8 @@ class Segmenter:
             t["prepare"] += time.perf_counter() - t0
             flush()
         ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
-        labels = np.where(votes > 0, ids[np.argmax(logp, axis=1)], IGNORE).astype(np.uint8)
+        best = np.argmax(logp, axis=1)
+        if self.refine:
+            best = vertical_droppers(cloud.xyz, self._frames(cloud), best, ckpt.schema)
+        labels = np.where(votes > 0, ids[best], IGNORE).astype(np.uint8)
         return Prediction(labels, logp, votes, count, t)

@@ -23,10 +23,12 @@ from ..core.errors import ParameterError, SchemaMismatch
 from ..core.metrics import ConfusionMatrix
 from ..core.schema import IGNORE, ClassSchema, get_schema
 
-__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion"]
+__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion", "dropper_refiner"]
 
 #: ``on_scene(scene_id, index (m,) int64, pred (m,) int64, label (m,) int64)``, called once per scene
 SceneCallback = Callable[[str, np.ndarray, np.ndarray, np.ndarray], None]
+#: ``refine(scene_id, index (m,) int64, pred (m,) int64) -> pred (m,)``: a scene's fused prediction, post-processed
+SceneRefiner = Callable[[str, np.ndarray, np.ndarray], np.ndarray]
 
 
 def evaluate_predictions(pred_labels: Any, true_labels: Any, schema: str | ClassSchema) -> dict[str, Any]:
@@ -107,6 +109,7 @@ def evaluate_model(
     progress: Callable[[int, int], None] | None = None,
     mirror: tuple[str, ...] | None = None,
     knn: str = "model",
+    refine: SceneRefiner | None = None,
 ) -> dict[str, Any]:
     """Run ``model`` over ``dataset``, fuse overlapping predictions per point, and score them.
 
@@ -133,6 +136,8 @@ def evaluate_model(
             and the ``torch+grid+fused`` backend of ``segment`` run (the same neighbours except the
             order of points at equal distances; RobotNet on the building test scenes: 1.8× less
             model time, 99.985 % of the labels the same).
+        refine: called with each scene's fused prediction before it is scored; what it returns
+            is scored instead (:func:`dropper_refiner`: ``segment --refine``'s rule).
 
     Returns:
         the report dict of :func:`evaluate_predictions` plus ``points_scored`` (distinct
@@ -168,6 +173,8 @@ def evaluate_model(
 
     def close(scene: str) -> None:
         index, pred, label = open_scenes.pop(scene).result()
+        if refine is not None:
+            pred = refine(scene, index, pred)
         assert cm is not None
         cm.update(pred, label)
         counts[scene] = int(index.size)
@@ -231,6 +238,26 @@ def evaluate_model(
     report.update(points_scored=sum(counts.values()), predictions=predictions, samples=samples,
                   scenes=counts)
     return report
+
+
+def dropper_refiner(dataset: Any, schema: ClassSchema, frame_spacing: float = 0.04) -> SceneRefiner:
+    """``segment --refine``'s rule (:func:`lidarinspect.models.refine.vertical_droppers`) for the
+    scenes of ``dataset`` (its ``source`` and ``entries``); frames from each cloud's 'frame' field,
+    else from z in steps of ``frame_spacing`` metres. Refuses a schema without the rule's classes."""
+    from ..models.refine import check_refinable, vertical_droppers
+
+    check_refinable(schema)
+    entries = {e.id: e for e in dataset.entries}
+
+    def refine(scene: str, index: np.ndarray, pred: np.ndarray) -> np.ndarray:
+        cloud = dataset.source.read_cloud(entries[scene])
+        if "frame" in cloud.fields:
+            frames = np.asarray(cloud.fields["frame"]).astype(np.int64)[index]
+        else:
+            frames = np.floor(cloud.xyz[index, 2] / frame_spacing).astype(np.int64)
+        return vertical_droppers(cloud.xyz[index], frames, pred, schema)
+
+    return refine
 
 
 def _schema_of(dataset: Any) -> ClassSchema | None:
