@@ -23,7 +23,7 @@ import numpy as np
 from ..core.errors import ParameterError
 from ..core.schema import ClassSchema
 
-__all__ = ["vertical_droppers", "DROPPER", "MESSENGER", "LATERAL_M", "RISE_M"]
+__all__ = ["vertical_droppers", "check_refinable", "DROPPER", "MESSENGER", "LATERAL_M", "RISE_M"]
 
 #: the classes the rule reads and writes, by name
 DROPPER, MESSENGER = "dropper", "catenary wire"
