@@ -6,7 +6,8 @@
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
 # About an hour on 2 cores (stop 33: the catenary model's three stages 33.5 min of training; stop 31's
 # building rerun 20.1 min; plus simulation and evaluation). Work files go to ${WORK:-runs/default_models}.
-# `scripts/train_default_models.sh building` (or `catenary`) retrains only that model.
+# `scripts/train_default_models.sh building` (or `catenary`, `catenary-intensity`) retrains only that model
+# (all three: about 1 h 45 min; the intensity model's stages took 39.7 min in stop 35).
 set -euo pipefail
 ONLY=${1:-all}
 cd "$(dirname "$0")/.."
@@ -44,6 +45,31 @@ t1=$(date +%s)
 # --seconds: the last stage's wall time; the card lists every stage's (from their log.csv)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
     --name robotnet-catenary --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh catenary"
+fi
+
+# -- robotnet-catenary-intensity: robotnet-catenary's data and stages, with the LMS511's remission ----
+# as a 4th input (intensity x 0.01); not the default (a scan without intensity cannot feed it):
+# pick it with --model robotnet-catenary-intensity. Its own folder, so stage 1 sees the 20 scenes only.
+# (stop 35: validation 92.24 % against 90.39 %, test mIoU 91.46 % against 88.44 %)
+if [ "$ONLY" = all ] || [ "$ONLY" = catenary-intensity ]; then
+CATI="$WORK/catenary-intensity"
+$LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CATI" > "$WORK/sim_catenary_i.log"
+$LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$CATI" >> "$WORK/sim_catenary_i.log"
+$LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$CATI" >> "$WORK/sim_catenary_i.log"
+$LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CATI" >> "$WORK/sim_catenary_i.log"
+CATI_TRAIN=(train --data "$CATI" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
+            --features xyz --features intensity --intensity-scale 0.01 --batch-size 16 --no-progress)
+$LI "${CATI_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-intensity-1"
+$LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$CATI" >> "$WORK/sim_catenary_i.log"
+$LI "${CATI_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
+    --init "$WORK/robotnet-catenary-intensity-1/best.safetensors" --out "$WORK/robotnet-catenary-intensity-2"
+t0=$(date +%s)
+$LI "${CATI_TRAIN[@]}" --epochs 3 --lr 0.0005 --class-weights none \
+    --init "$WORK/robotnet-catenary-intensity-2/best.safetensors" --out "$WORK/robotnet-catenary-intensity"
+t1=$(date +%s)
+$PY scripts/ship_pretrained.py "$WORK/robotnet-catenary-intensity/best.safetensors" "$CATI" \
+    --name robotnet-catenary-intensity --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" \
+    --command "scripts/train_default_models.sh catenary-intensity"
 fi
 
 # -- robotnet-building: 20 buildings x 3 rooms train, 2 val, 2 test ------------------------------

@@ -33,7 +33,7 @@ def test_shipped_checkpoint_loads_and_keeps_its_contract(name: str) -> None:
     assert info.path.stat().st_size < 2_000_000  # small enough to ship in the wheel
     ckpt = load_pretrained(name)
     contract = ckpt.contract
-    assert ckpt.schema.name == info.default_for and default_pretrained(info.default_for) == name
+    assert ckpt.schema.name == info.default_for and (default_pretrained(info.default_for) == name) == info.default
     assert contract["pretrained"]["name"] == name
     test = contract["metrics"]["test"]
     assert 0.0 < test["miou"] <= 1.0 and [c["name"] for c in test["per_class"]] == ckpt.schema.names
@@ -87,6 +87,7 @@ def _fresh_survey(tmp_path, kind: str, seed: int, *extra: str) -> None:
 @pytest.mark.parametrize(("name", "kind", "seed", "extra", "floor"), [
     ("robotnet-catenary", "catenary", 987_654, ("--km", "0.2"), 0.70),
     ("robotnet-building", "building", 987_654, ("--rooms", "1", "--stage", "1", "--tilt", "20"), 0.35),
+    ("robotnet-catenary-intensity", "catenary", 987_654, ("--km", "0.2"), 0.70),
 ])
 def test_pretrained_model_segments_an_unseen_scene(tmp_path, name, kind, seed, extra, floor) -> None:
     ckpt = load_pretrained(name)

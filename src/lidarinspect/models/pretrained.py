@@ -5,7 +5,7 @@ contract, see :mod:`lidarinspect.models.checkpoint`) and ``NAME.md`` (the model 
 seeds, budget, held-out metrics). ``scripts/train_default_models.sh`` reproduces them.
 
 >>> [p.name for p in list_pretrained()]                      # doctest: +SKIP
-['robotnet-catenary', 'robotnet-building']
+['robotnet-catenary', 'robotnet-building', 'robotnet-catenary-intensity']
 >>> model = load_pretrained("robotnet-catenary").build_model()  # doctest: +SKIP
 """
 
@@ -28,11 +28,13 @@ PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
 @dataclass(frozen=True)
 class PretrainedInfo:
-    """One shipped checkpoint: ``name`` (what users type), its task and the schema it is the default for."""
+    """One shipped checkpoint: ``name`` (what users type), its task, the schema it labels and whether
+    it is that schema's default (``model='auto'``); a non-default one is picked by name."""
 
     name: str
     task: str
     default_for: str
+    default: bool = True
 
     @property
     def path(self) -> Path:
@@ -51,6 +53,8 @@ _TABLE = {
     for info in (
         PretrainedInfo("robotnet-catenary", "overhead catenary components from a 2D LiDAR (seed 000)", "catenary"),
         PretrainedInfo("robotnet-building", "S3DIS classes of construction scans (seed 001)", "s3dis"),
+        PretrainedInfo("robotnet-catenary-intensity", "overhead catenary components from a 2D LiDAR with its "
+                       "remission (intensity); for scans that carry it", "catenary", default=False),
     )
 }
 
@@ -82,7 +86,7 @@ def load_pretrained(name: str, expect_schema: Any = None, expect_features: Any =
 def default_pretrained(schema: str) -> str:
     """The name of the default checkpoint for class schema ``schema`` ('catenary', 's3dis')."""
     for info in _TABLE.values():
-        if info.default_for == schema:
+        if info.default_for == schema and info.default:
             return info.name
     raise ParameterError(f"no pretrained model for schema '{schema}'; train one with `lidarinspect train`")
 
