@@ -17,6 +17,15 @@ WORK=${WORK:-runs/default_models}
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$WORK"
 
+# the catenary models' scenes (FOLDER LOG): 20 x 0.5 km train (stage 1), 2 val, 4 test; then 60 more train
+catenary_scenes() {
+    $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$1" > "$2"
+    $LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$1" >> "$2"
+    $LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$1" >> "$2"
+    $LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$1" >> "$2"
+}
+more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$1" >> "$2"; }
+
 # -- robotnet-catenary: 20 (then 80) x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test -------------
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
 # early at 300 points, so a mast's window is mostly one scan (stop 32: test mIoU 84.87 -> 87.99 %
@@ -28,14 +37,11 @@ mkdir -p "$WORK"
 # (stop 33: twice the scenes for half the epochs, the same time: validation 89.65 -> 90.39 %, test 87.99 -> 88.44 %)
 if [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
-$LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CAT" > "$WORK/sim_catenary.log"
-$LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
-$LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$CAT" >> "$WORK/sim_catenary.log"
-$LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CAT" >> "$WORK/sim_catenary.log"
+catenary_scenes "$CAT" "$WORK/sim_catenary.log"
 CAT_TRAIN=(train --data "$CAT" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
            --batch-size 16 --no-progress)
 $LI "${CAT_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-1"
-$LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$CAT" >> "$WORK/sim_catenary.log"
+more_catenary_scenes "$CAT" "$WORK/sim_catenary.log"
 $LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
     --init "$WORK/robotnet-catenary-1/best.safetensors" --out "$WORK/robotnet-catenary-2"
 t0=$(date +%s)
@@ -53,14 +59,11 @@ fi
 # (stop 35: validation 92.24 % against 90.39 %, test mIoU 91.46 % against 88.44 %)
 if [ "$ONLY" = all ] || [ "$ONLY" = catenary-intensity ]; then
 CATI="$WORK/catenary-intensity"
-$LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$CATI" > "$WORK/sim_catenary_i.log"
-$LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$CATI" >> "$WORK/sim_catenary_i.log"
-$LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$CATI" >> "$WORK/sim_catenary_i.log"
-$LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$CATI" >> "$WORK/sim_catenary_i.log"
+catenary_scenes "$CATI" "$WORK/sim_catenary_i.log"
 CATI_TRAIN=(train --data "$CATI" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
             --features xyz --features intensity --intensity-scale 0.01 --batch-size 16 --no-progress)
 $LI "${CATI_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-intensity-1"
-$LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$CATI" >> "$WORK/sim_catenary_i.log"
+more_catenary_scenes "$CATI" "$WORK/sim_catenary_i.log"
 $LI "${CATI_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
     --init "$WORK/robotnet-catenary-intensity-1/best.safetensors" --out "$WORK/robotnet-catenary-intensity-2"
 t0=$(date +%s)
