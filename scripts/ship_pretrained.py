@@ -21,12 +21,15 @@ import torch
 from lidarinspect.cli.evaluate_cmd import dataset_from_contract
 from lidarinspect.core.errors import ParameterError, ReadError
 from lidarinspect.core.schema import ClassSchema
+from lidarinspect.data import field_percentile
 from lidarinspect.models import load_checkpoint, save_checkpoint
 from lidarinspect.models.complexity import count_parameters
 from lidarinspect.models.pretrained import PRETRAINED_DIR, pretrained_info
 from lidarinspect.models.refine import DROPPER, MESSENGER
 from lidarinspect.train.evaluate import dropper_refiner, evaluate_model
 from lidarinspect.train.report import report_markdown
+
+SHIFTS = 4  # the window passes a catenary card also scores (`segment --shifts 4`)
 
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
@@ -40,7 +43,9 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
     norm = contract["normalization"]
     lines = [
         f"# Model card: `{name}`", "",
-        f"**Task.** {info.task}. Default model for the `{info.default_for}` schema.", "",
+        f"**Task.** {info.task}. "
+        + (f"Default model for the `{info.default_for}` schema." if info.default
+           else f"Not the default for the `{info.default_for}` schema: pick it by name (`--model {name}`)."), "",
         "## Model",
         f"- Network: `{contract['model']['name']}` {json.dumps(contract['model']['kwargs'])}, {params:,} parameters.",
         f"- Classes ({len(schema)}): {', '.join(f'{c.id} {c.name}' for c in schema.classes)}; 255 = unlabelled.",
@@ -159,9 +164,21 @@ def main() -> None:
         more["test_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, refine=refine)
         more["test_tta_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema,
                                                  mirror=mirror, refine=refine)
+        shifted = dataset_from_contract(args.data, "test", ckpt.contract, shifts=SHIFTS)
+        more["test_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema)
+        more["test_tta_refine_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema,
+                                                         mirror=mirror, refine=refine)
         variants = {"With the vertical-dropper refinement (`segment --refine`, `evaluate --refine`)": more["test_refine"],
-                    "With both (`--tta --refine`)": more["test_tta_refine"]}
+                    "With both (`--tta --refine`)": more["test_tta_refine"],
+                    f"With {SHIFTS} window passes (`--shifts {SHIFTS}`; {SHIFTS} times the model time)": more["test_shifts4"],
+                    f"With all three (`--tta --refine --shifts {SHIFTS}`; {2 * SHIFTS} times the model time)":
+                        more["test_tta_refine_shifts4"]}
     contract = dict(ckpt.contract)
+    norm = dict(contract["normalization"])
+    if "intensity" in contract["features"] and "intensity_p99" not in norm:  # a run from before the record
+        p99 = field_percentile(args.data, "train", "intensity")
+        if p99 is not None:
+            contract["normalization"] = {**norm, "intensity_p99": p99}
     for key in ("format", "version", "versions"):
         contract.pop(key, None)
     keep = {k: test[k] for k in ("overall_accuracy", "mean_accuracy", "mean_precision", "miou", "per_class",

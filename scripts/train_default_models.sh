@@ -19,12 +19,12 @@ mkdir -p "$WORK"
 
 # the catenary models' scenes (FOLDER LOG): 20 x 0.5 km train (stage 1), 2 val, 4 test; then 60 more train
 catenary_scenes() {
-    $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$1" > "$2"
-    $LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$1" >> "$2"
-    $LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$1" >> "$2"
-    $LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$1" >> "$2"
+    $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$1" "${@:3}" > "$2"
+    $LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$1" "${@:3}" >> "$2"
+    $LI simulate catenary --km 0.5 --seed 2000 --scenes 2 --split val -o "$1" "${@:3}" >> "$2"
+    $LI simulate catenary --km 0.5 --seed 3000 --scenes 4 --split test -o "$1" "${@:3}" >> "$2"
 }
-more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$1" >> "$2"; }
+more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$1" "${@:3}" >> "$2"; }
 
 # -- robotnet-catenary: 20 (then 80) x 0.5 km train, 2 x 0.5 km val, 4 x 0.5 km test -------------
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
@@ -59,11 +59,11 @@ fi
 # (stop 35: validation 92.24 % against 90.39 %, test mIoU 91.46 % against 88.44 %)
 if [ "$ONLY" = all ] || [ "$ONLY" = catenary-intensity ]; then
 CATI="$WORK/catenary-intensity"
-catenary_scenes "$CATI" "$WORK/sim_catenary_i.log"
+catenary_scenes "$CATI" "$WORK/sim_catenary_i.log" --remission-spread 0.3
 CATI_TRAIN=(train --data "$CATI" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
             --features xyz --features intensity --intensity-scale 0.01 --batch-size 16 --no-progress)
 $LI "${CATI_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-intensity-1"
-more_catenary_scenes "$CATI" "$WORK/sim_catenary_i.log"
+more_catenary_scenes "$CATI" "$WORK/sim_catenary_i.log" --remission-spread 0.3
 $LI "${CATI_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
     --init "$WORK/robotnet-catenary-intensity-1/best.safetensors" --out "$WORK/robotnet-catenary-intensity-2"
 t0=$(date +%s)

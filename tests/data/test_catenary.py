@@ -206,3 +206,32 @@ def test_adaptive_and_cover_score_every_point_once_or_more(catenary_dir, clouds)
         if s["scene"] == "cat-1":
             got[s["index"].numpy()] = True
     assert got.all()
+
+
+def test_shifted_passes_put_every_point_in_one_window_per_pass(catenary_dir, clouds):
+    from lidarinspect.preprocess.tiling import MAX_FRAME_STRIDE
+
+    common = dict(points=50, frames_per_window=6, adaptive=True, cover=True, skip_unlabelled=False)
+    plain = CatenaryWindows(catenary_dir, "train", **common)
+    two = CatenaryWindows(catenary_dir, "train", shifts=2, **common)
+    assert set(plain.windows()) < set(two.windows())  # pass 0 is the plain windows
+    edges = {(sid, b) for sid, _, b in plain.windows()}
+    assert any((sid, e) in edges for sid, a, b in two.windows() for e in range(a + 1, b))  # pass 1 straddles them
+    unit = 6 * MAX_FRAME_STRIDE
+    assert all(a // unit == (b - 1) // unit for _, a, b in two.windows())  # inside runs of 4 widths
+    held: dict[int, tuple[str, set]] = {}  # window (item) -> the points its cover chunks hold
+    for i in range(len(two)):
+        s = two[i]
+        item = two._samples[i][0]
+        held.setdefault(item, (s["scene"], set()))[1].update(s["index"].tolist())
+    seen = {sid: np.zeros(len(c), int) for sid, c in clouds.items()}
+    for sid, points in held.values():
+        seen[sid][list(points)] += 1
+    for sid, c in clouds.items():
+        if sid not in ("cat-1", "cat-2"):
+            continue
+        inner = (c.fields["frame"] % unit >= 3) & (c.fields["frame"] % unit < unit - 3)  # a run's whole blocks
+        assert (seen[sid] >= 1).all() and seen[sid].max() == 2  # one window of pass 0, at most one of pass 1
+        assert (seen[sid][inner] == 2).all()
+    with pytest.raises(ParameterError, match="shifts"):
+        CatenaryWindows(catenary_dir, "train", shifts=7, **common)  # more passes than frames in a window

@@ -8,7 +8,7 @@ import torch
 
 from lidarinspect.core.errors import MissingDependency, ParameterError
 from lidarinspect.deploy import TorchBackend
-from lidarinspect.models import _fused, create_model
+from lidarinspect.models import _distinct, _fused, create_model
 from lidarinspect.models.networks._robotnet_parts import Block, window_conv
 from lidarinspect.segment import Segmenter
 
@@ -84,4 +84,6 @@ def test_bad_kernels_are_refused_and_a_missing_numba_gives_the_install_hint(monk
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba → ImportError
     with pytest.raises(MissingDependency, match=r"pip install 'lidarinspect\[fast\]'"):
         TorchBackend(model, kernels="numba")
-    assert isinstance(TorchBackend(model)(np.zeros((1, 20, 3), np.float32)), np.ndarray)  # torch loops need none
+    monkeypatch.setattr(_distinct, "_JIT", {})  # not compiled yet in this process (whatever ran before)
+    with pytest.raises(MissingDependency, match=r"distinct points .*pip install 'lidarinspect\[fast\]'"):
+        TorchBackend(model, kernels="torch")(np.zeros((1, 20, 3), np.float32))  # a batch's distinct points need it too

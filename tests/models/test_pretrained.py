@@ -41,6 +41,8 @@ def test_shipped_checkpoint_loads_and_keeps_its_contract(name: str) -> None:
     widths = {"xyz": 3, "room_xyz": 3, "rgb": 3}
     channels = sum(widths.get(f, 1) for f in ckpt.features)
     assert ckpt.model_kwargs["in_channels"] == channels
+    if "intensity" in ckpt.features:  # the scale segment checks a cloud's intensity against (FieldScaleMismatch)
+        assert contract["normalization"]["intensity_p99"] > 1.0
     x = torch.randn(2, ckpt.points, channels)
     out = model(x)
     assert out.shape == (2, ckpt.points, len(ckpt.schema))
@@ -48,6 +50,7 @@ def test_shipped_checkpoint_loads_and_keeps_its_contract(name: str) -> None:
     # the card states the held-out mIoU exactly as the contract holds it
     card = model_card(name)
     assert f"{100 * test['miou']:.2f}" in card and name in card
+    assert ("Default model for" in card) == info.default  # a non-default model's card says how to pick it
     for split in ("train", "test"):
         for scene in contract["data"]["scenes"][split]:
             assert scene in card

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from lidarinspect import io
 from lidarinspect.cli.main import app
 from lidarinspect.core import PointCloud
-from lidarinspect.core.errors import ParameterError, ReadError
+from lidarinspect.core.errors import FieldScaleMismatch, ParameterError, ReadError
 from lidarinspect.segment import Segmenter, guess_scene, label_stream, segment_file
 
 
@@ -357,3 +357,49 @@ def test_refine_turns_the_messenger_right_above_a_dropper_into_dropper(tmp_path,
     assert json.loads((tmp_path / "r.las.json").read_text())["refine"] is True
     with pytest.raises(ParameterError, match="needs a catenary model"):
         Segmenter(model="robotnet-building", refine=True).load()
+
+
+def test_a_model_that_reads_intensity_refuses_a_cloud_on_another_scale(tmp_path, survey, seg):
+    path, cloud = survey
+    seg_i = Segmenter(model="robotnet-catenary-intensity", batch_size=32)
+    labels = seg_i.predict(cloud).labels  # the LMS511's 0..255, as trained
+    assert (labels == cloud.fields["label"]).mean() > 0.9
+    wide = cloud.with_fields(intensity=cloud.fields["intensity"].astype(np.float64) * 256)  # 16-bit LAS
+    with pytest.raises(FieldScaleMismatch, match="robotnet-catenary-intensity"):
+        seg_i.predict(wide)
+    assert (seg.predict(wide).labels == seg.predict(cloud).labels).all()  # an xyz model does not read it
+    blank = tmp_path / "blank.las"  # a scanner that wrote no intensity: LAS's field, all zeros
+    io.write(cloud.with_fields(intensity=np.zeros(len(cloud))), blank)
+    out = tmp_path / "out.las"
+    result = CliRunner().invoke(app, ["segment", str(blank), "-o", str(out), "--model", "robotnet-catenary-intensity",
+                                      "--no-progress"])
+    assert isinstance(result.exception, FieldScaleMismatch) and result.exception.exit_code == 6  # as MissingField
+    assert "blank.las" in str(result.exception) and "no intensity recorded" in str(result.exception)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blank.las"]  # no partial output
+
+
+def test_shifted_window_passes_add_evidence_and_do_not_depend_on_tiles(tmp_path, survey, seg):
+    path, cloud = survey
+    two = Segmenter(model="robotnet-catenary", batch_size=32, shifts=2)
+    plain, both = seg.predict(cloud), two.predict(cloud)
+    assert (both.votes >= plain.votes).all() and (both.votes > plain.votes).mean() > 0.5  # pass 1 skips run ends
+    assert both.samples > plain.samples and not np.array_equal(both.labels, plain.labels)
+    one = Segmenter(model="robotnet-catenary", batch_size=32, shifts=1).predict(cloud)
+    assert np.array_equal(one.labels, plain.labels) and np.allclose(one.logp, plain.logp)
+    # shifted windows are cut at runs of 4 window widths, so tiles and chunks do not change a label
+    forward, _, _ = label_stream([cloud[i:i + 5000] for i in range(0, len(cloud), 5000)], two, "catenary")
+    fixed = Segmenter(model="robotnet-catenary", batch_size=32, shifts=2, frame_stride=1)
+    small, _, _ = label_stream([cloud[i:i + 3000] for i in range(0, len(cloud), 3000)], fixed, "catenary",
+                               tile_windows=2)  # rounded up to 4 widths
+    assert np.array_equal(forward, both.labels) and np.array_equal(small, both.labels)
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "s.las"), "--no-progress",
+                                      "--shifts", "2"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert np.array_equal(io.read(tmp_path / "s.las").fields["label"], both.labels)
+    assert json.loads((tmp_path / "s.las.json").read_text())["shifts"] == 2
+    with pytest.raises(ParameterError, match="blocks"):
+        Segmenter(model="robotnet-building", shifts=2).load()
+    with pytest.raises(ParameterError, match="shifts"):
+        Segmenter(shifts=0)
+    result = CliRunner().invoke(app, ["segment", "--stream", str(path), "-o", str(tmp_path / "x.las"), "--shifts", "2"])
+    assert isinstance(result.exception, ParameterError) and "--shifts" in str(result.exception)

@@ -291,3 +291,28 @@ def test_label_rule_is_checked_and_recorded() -> None:
         SickLMS511(label_rule="majority")
     assert SickLMS511(label_rule="dominant").to_dict()["label_rule"] == "dominant"
     assert SickLMS511().to_dict()["label_rule"] == "nearest"
+
+
+def test_remission_spread_scales_each_elements_intensity_by_its_own_factor() -> None:
+    # four ceiling strips (one element each, all aluminium class 6) across the track, 20 cm apart
+    strips = LabelledMesh.merge([ceiling(5.0, element=e, x=(-4.0 + 2 * e + 0.1, -2.0 + 2 * e - 0.1)) for e in range(4)])
+    plain = SickLMS511(**QUIET).scan(strips, Track(5.0), 1.0, seed=3, odometry_noise=0, end=1.0)
+    spread = SickLMS511(**QUIET, remission_spread=0.5).scan(strips, Track(5.0), 1.0, seed=3, odometry_noise=0, end=1.0)
+    again = SickLMS511(**QUIET, remission_spread=0.5).scan(strips, Track(5.0), 1.0, seed=3, odometry_noise=0, end=1.0)
+    np.testing.assert_array_equal(spread.intensity, again.intensity)  # one seed, one draw per element
+    both = np.isfinite(plain.ranges) & np.isfinite(spread.ranges) & (plain.element_id == spread.element_id)
+    np.testing.assert_allclose(spread.ranges[both], plain.ranges[both], atol=1e-9)  # geometry unchanged
+    ratio = spread.intensity[both] / plain.intensity[both]
+    el = spread.element_id[both]
+    factors = np.array([np.median(ratio[el == e]) for e in range(4)])
+    for e in range(4):  # one factor per element ...
+        np.testing.assert_allclose(ratio[el == e], factors[e], rtol=1e-4)
+    assert np.log(factors).std() > 0.1 and factors.max() / factors.min() > 1.3  # ... and they differ
+    other = SickLMS511(**QUIET, remission_spread=0.5).scan(strips, Track(5.0), 1.0, seed=4, odometry_noise=0, end=1.0)
+    assert not np.allclose(other.intensity[both], spread.intensity[both])  # another survey, other draws
+    default = SickLMS511(**QUIET, remission_spread=0.0).scan(strips, Track(5.0), 1.0, seed=3, odometry_noise=0, end=1.0)
+    np.testing.assert_array_equal(default.intensity, plain.intensity)  # σ = 0 is the class table
+    assert SickLMS511(remission_spread=0.3).to_dict()["remission_spread"] == 0.3
+    for bad in (-0.1, 2.5):
+        with pytest.raises(ParameterError, match="remission_spread"):
+            SickLMS511(remission_spread=bad)

@@ -322,6 +322,12 @@ def test_evaluate_command_writes_every_output(tmp_path):
     rep_ref = json.loads((tmp_path / "ref" / "report.json").read_text())
     assert rep["refine"] is False and rep_ref["refine"] is True and "refined (--refine)" in ref.output
     assert rep_ref["predictions"] == rep["predictions"] and rep_ref["points"] == rep["points"]
+    two = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "two"), "--batch-size", "4",
+                                   "--device", "cpu", "--shifts", "2"], env={"COLUMNS": "200"})
+    assert two.exit_code == 0, two.output
+    rep_two = json.loads((tmp_path / "two" / "report.json").read_text())
+    assert rep["shifts"] == 1 and rep_two["shifts"] == 2 and "2 window passes (--shifts)" in two.output
+    assert rep_two["predictions"] > rep["predictions"] and rep_two["points"] == rep["points"]  # every point, twice seen
     # --knn model: the model's own torch.topk search and eager loops (the default, grid, is the grid kNN and
     # the fused kernels): the same neighbours up to points at equal distances, so the same scores here
     exact = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "exact"), "--batch-size", "4",

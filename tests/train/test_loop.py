@@ -229,6 +229,15 @@ def test_inverse_frequency_weights(sim_dir, tmp_path):
     assert np.argmax(w) == np.argmin(np.where(present, counts, np.inf))
 
 
+def test_a_model_that_reads_intensity_records_the_scale_it_was_trained_on(sim_dir, tmp_path):
+    """normalization.intensity_p99: the train scenes' raw 99th percentile, which segment checks inputs against."""
+    raw = io.read(sim_dir / "cat-1.las").fields["intensity"]
+    data = build_data(_cfg(sim_dir, tmp_path, features=["xyz", "intensity"], intensity_scale=0.01))
+    assert data.normalization["intensity_p99"] == pytest.approx(np.percentile(raw.astype(np.float64), 99))  # before the scale
+    assert data.normalization["intensity_p99"] > 50  # the LMS511's 0..255 RSSI, not the model's x 0.01 input
+    assert "intensity_p99" not in build_data(_cfg(sim_dir, tmp_path)).normalization  # an xyz model reads none
+
+
 def test_plain_folder_without_validation(tmp_path):
     """A folder of labelled LAS files (frame field) and no 'val' file: best follows last."""
     rng = np.random.default_rng(0)

@@ -59,9 +59,10 @@ def _open_source(data: Path, contract: dict[str, Any]) -> Any:
     return folder_manifest(data, schema.name if schema is not None else None, ratios)
 
 
-def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any], block_stride: Any = None) -> Any:
-    """The evaluation dataset (no augmentation) matching a checkpoint contract; ``block_stride``: that of
-    :class:`lidarinspect.segment.Segmenter` (None: the contract's)."""
+def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any], block_stride: Any = None,
+                          shifts: int = 1) -> Any:
+    """The evaluation dataset (no augmentation) matching a checkpoint contract; ``block_stride`` and
+    ``shifts``: those of :class:`lidarinspect.segment.Segmenter` (None / 1: the contract's plain samples)."""
     from ..core.schema import get_schema
     from ..data import CatenaryWindows, RoomBlocks
     from ..segment import SamplingPlan
@@ -71,12 +72,12 @@ def dataset_from_contract(data: str | Path, split: str, contract: dict[str, Any]
     if want is not None and get_schema(source.schema).names != want.names:
         raise SchemaMismatch(f"the model was trained on schema '{want.name}' ({', '.join(want.names)}) "
                              f"but this dataset uses '{source.schema}'", data)
-    plan = SamplingPlan.from_contract(contract).with_block_stride(block_stride)  # as `segment` reads it
+    plan = SamplingPlan.from_contract(contract).with_block_stride(block_stride).with_shifts(shifts)  # as `segment` reads it
     common: dict[str, Any] = {"augment": None, "cover": True, "points": plan.points, "features": plan.features,
                               "intensity_scale": plan.intensity_scale}
     if plan.kind == "windows":
         return CatenaryWindows(source, split, frames_per_window=plan.frames_per_window, stride=int(plan.stride),
-                               recenter=plan.recenter, adaptive=plan.adaptive, **common)
+                               recenter=plan.recenter, adaptive=plan.adaptive, shifts=plan.shifts, **common)
     return RoomBlocks(source, split, block_size=plan.block_size, stride=plan.stride, **common)
 
 
@@ -106,6 +107,8 @@ def evaluate(
     refine: Annotated[bool, typer.Option("--refine", help="Score the labels `segment --refine` gives: messenger "
                                          "points right above a dropper point of their scan frame become dropper "
                                          "(catenary models).")] = False,
+    shifts: Annotated[int, typer.Option(help="Score the labels `segment --shifts N` gives: N passes of frame windows, "
+                                        "each 1/N of a window further along, the evidence summed (catenary models).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     knn: Annotated[str, typer.Option(help="Neighbour search: grid (on CPU the grid kNN and fused kernels, as "
                                           "training's validation and `segment` run them: fastest) or model (the "
@@ -136,7 +139,7 @@ def evaluate(
 
     model, contract = _load(checkpoint, device)
     stride = parse_block_stride(block_stride)
-    dataset = dataset_from_contract(data, split, contract, stride)
+    dataset = dataset_from_contract(data, split, contract, stride, shifts)
     if len(dataset) == 0:
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
@@ -149,10 +152,11 @@ def evaluate(
 
     rules = set(scene_label_rules(dataset.source, [split]))
     trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "knn": knn,
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "shifts": shifts, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
               "label_rule": ", ".join(sorted(rules)) or None, **report}
-    title = f"{name}{' + mirrored (--tta)' if tta else ''}{' + refined (--refine)' if refine else ''} on {data} ({split})"
+    title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + refined (--refine)' if refine else ''}"
+             f"{f' + {shifts} window passes (--shifts)' if shifts > 1 else ''} on {data} ({split})")
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")
     from rich.console import Console

@@ -75,6 +75,9 @@ def segment(
     refine: Annotated[bool, typer.Option("--refine", help="Catenary models: messenger points right above a "
                                          "dropper point of their scan frame become dropper (droppers hang vertically; "
                                          "held-out test scenes: dropper IoU 64.51 -> 72.37 %, mIoU 88.43 -> 89.43 %).")] = False,
+    shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
+                                        "each cut 1/N of a window further along, and sum the evidence (N times the "
+                                        "time; held-out test scenes: mIoU 88.70 -> 89.73 % with 4).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "
@@ -92,6 +95,8 @@ def segment(
     if stream is not None:
         if frame_stride not in ("1", "auto"):
             raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
+        if shifts != 1:
+            raise ParameterError("--shifts applies to files; --stream labels one trailing window as the frames arrive")
         _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta, knn,
                 kernels, refine)
         return
@@ -110,7 +115,8 @@ def segment(
         raise ParameterError(f"--workers must be >= 1, got {workers}")
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
                     tta=tta, block_stride=parse_block_stride(block_stride),
-                    frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels, refine=refine)
+                    frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels, refine=refine,
+                    shifts=shifts)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":

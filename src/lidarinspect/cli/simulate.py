@@ -61,6 +61,8 @@ def catenary(
     split: _Split = None,
     label_rule: Annotated[str, typer.Option(help="Label of a point whose footprint mixes elements: 'nearest' "
                                             "surface (default) or 'dominant' (most echo energy).")] = "nearest",
+    remission_spread: Annotated[float, typer.Option(help="Per-element log-normal σ of the remission behind "
+                                                    "`intensity` (0 = one value per class; 0.3 ≈ ±35 %).")] = 0.0,
     png: _Png = False,
     overwrite: _Overwrite = False,
 ) -> None:
@@ -74,7 +76,7 @@ def catenary(
     _check(scenes, split, out, [f"catenary-s{seed + i}" for i in range(scenes)], overwrite)
     if km <= 0:
         raise ParameterError(f"--km must be positive, got {km}")
-    sensor = SickLMS511(label_rule=label_rule)
+    sensor = SickLMS511(label_rule=label_rule, remission_spread=remission_spread)
     out.mkdir(parents=True, exist_ok=True)
     rows, entries = [], []
     console = _console()
@@ -93,7 +95,8 @@ def catenary(
         entries.append(SceneEntry(
             id=name, cloud=paths["las"].name, split=sp, seed=s, points=len(survey.cloud),
             frames=paths["frames"].name, params=paths["params"].name, length_m=km * 1000.0,
-            meta={"speed_mps": speed, "average": average, "label_rule": label_rule},
+            meta={"speed_mps": speed, "average": average, "label_rule": label_rule,
+                  **({"remission_spread": remission_spread} if remission_spread else {})},
         ))
         rows.append({"id": name, "split": sp, "points": len(survey.cloud), "seconds": time.perf_counter() - t0,
                      "labels": survey.cloud.fields["label"]})

@@ -13,6 +13,7 @@ the CLI prints them as one line and maps each class to an exit code.
     ├── WriteError             a file could not be written
     ├── UnsupportedFormat      no reader/writer for this extension or content
     ├── MissingField           a required per-point field is absent
+    │   └── FieldScaleMismatch a field is there, on another scale than the model was trained on
     ├── SchemaMismatch         labels or names do not fit the class schema
     ├── PointCloudError        arrays of the wrong shape, dtype or length
     ├── ParameterError         an option value is out of range or malformed
@@ -33,6 +34,7 @@ __all__ = [
     "WriteError",
     "UnsupportedFormat",
     "MissingField",
+    "FieldScaleMismatch",
     "SchemaMismatch",
     "PointCloudError",
     "ParameterError",
@@ -98,6 +100,10 @@ class MissingField(LidarInspectError):
     """A required per-point field (e.g. ``label``) is absent."""
 
     exit_code = 6
+
+
+class FieldScaleMismatch(MissingField):
+    """A per-point field the model reads (e.g. ``intensity``) is on another scale than in training."""
 
 
 class SchemaMismatch(LidarInspectError):

@@ -15,7 +15,7 @@ Imports only core, io and preprocess of lidarinspect (plus numpy, scipy, torch).
 
 from . import augment
 from ._base import PointDataset, build_features, sample_indices
-from ._source import Scene, SceneSource, as_source
+from ._source import Scene, SceneSource, as_source, field_percentile
 from .augment import Compose, Jitter, RandomDropout, RandomRotate, RandomScale
 from .blocks import RoomBlocks, block_edges
 from .catenary import CatenaryWindows, adaptive_windows, window_starts
@@ -31,6 +31,7 @@ __all__ = [
     "Scene",
     "SceneSource",
     "as_source",
+    "field_percentile",
     "build_features",
     "sample_indices",
     "block_edges",

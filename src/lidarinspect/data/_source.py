@@ -23,7 +23,7 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import get_schema
 from ..io.manifest import MANIFEST_NAME, SceneEntry, read_manifest
 
-__all__ = ["SceneSource", "Scene", "as_source", "load_scene"]
+__all__ = ["SceneSource", "Scene", "as_source", "load_scene", "field_percentile"]
 
 
 @runtime_checkable
@@ -119,3 +119,21 @@ def load_scene(
         cloud.xyz.min(axis=0),
         cloud.xyz.max(axis=0),
     )
+
+
+def field_percentile(source: Any, split: str, name: str, q: float = 99.0, max_scenes: int = 8) -> float | None:
+    """The ``q``-th percentile of field ``name`` over up to ``max_scenes`` scenes of ``split`` spread
+    evenly through it (None if the split has no scenes or they lack the field): the scale a
+    model trained on that field expects, recorded in its contract."""
+    src = as_source(source)
+    entries = src.split(split)
+    if not entries:
+        return None
+    pick = np.unique(np.linspace(0, len(entries) - 1, min(max_scenes, len(entries))).round().astype(int))
+    values = []
+    for i in pick:
+        cloud = src.read_cloud(entries[i])
+        if name not in cloud.fields:
+            return None
+        values.append(np.asarray(cloud.fields[name], np.float64).ravel())
+    return float(np.percentile(np.concatenate(values), q))

@@ -32,7 +32,16 @@ import numpy as np
 import torch
 
 from ..core.errors import ParameterError
-from ..preprocess.tiling import adaptive_windows, frame_spacing, window_starts
+from ..preprocess.tiling import (
+    MAX_FRAME_STRIDE,
+    MAX_SHIFTS,
+    adaptive_windows,
+    frame_spacing,
+    run_spans,
+    shift_offsets,
+    shifted_adaptive_windows,
+    window_starts,
+)
 from ._base import PointDataset, check_int
 from ._source import Scene
 
@@ -70,6 +79,10 @@ class CatenaryWindows(PointDataset):
             windows do not overlap).
         cover: every point of every window is in some sample (see :mod:`._base`); for
             evaluation and segmentation.
+        shifts: passes of windows, each pass's aligned blocks ``frames_per_window / shifts``
+            frames further along (pass 0: the plain windows); shifted windows are cut at runs of
+            ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` cuts them. Each point is then in
+            ``shifts`` windows: ``evaluate --shifts`` sums their evidence.
     """
 
     owner = "CatenaryWindows"
@@ -93,6 +106,7 @@ class CatenaryWindows(PointDataset):
         recenter: str = "centroid",
         adaptive: bool = False,
         cover: bool = False,
+        shifts: int = 1,
     ) -> None:
         if recenter not in RECENTER:
             raise ParameterError(f"{self.owner}: recenter must be one of {', '.join(RECENTER)}, got {recenter!r}")
@@ -100,6 +114,10 @@ class CatenaryWindows(PointDataset):
         self.adaptive = bool(adaptive)
         self.frames_per_window = check_int(self.owner, "frames_per_window", frames_per_window, 1)
         self.stride = self.frames_per_window if stride is None else check_int(self.owner, "stride", stride, 1)
+        self.shifts = check_int(self.owner, "shifts", shifts, 1)
+        if self.shifts > min(MAX_SHIFTS, self.frames_per_window):
+            raise ParameterError(f"{self.owner}: shifts must be at most {min(MAX_SHIFTS, self.frames_per_window)} "
+                                 f"(and the window width), got {shifts}")
         self._spacing: dict[str, float | None] = {}
         super().__init__(
             manifest_or_folder, split, points=points, features=features, augment=augment,
@@ -123,14 +141,27 @@ class CatenaryWindows(PointDataset):
         values = [v for v in self._spacing.values() if v is not None]
         return float(np.median(values)) if values else None
 
+    def _ranges(self, frames: np.ndarray, offset: int) -> np.ndarray:
+        """(n, 2) [start, end) frames of the windows of one pass (a shifted pass: only its windows
+        inside a run of ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` cuts them)."""
+        width = self.frames_per_window
+        if self.adaptive and offset == 0:
+            return np.array(adaptive_windows(frames, width, self.points), dtype=np.int64).reshape(-1, 2)
+        if self.adaptive:
+            ranges = [r for part, span in run_spans(frames, width * MAX_FRAME_STRIDE)
+                      for r in shifted_adaptive_windows(frames[part], width, self.points, offset, span)]
+            return np.array(ranges, dtype=np.int64).reshape(-1, 2)
+        starts = window_starts(int(frames[0]) - offset, int(frames[-1]), width, self.stride)
+        ranges = [(int(a), int(a) + width) for a in starts]
+        if offset:
+            unit = width * MAX_FRAME_STRIDE
+            ranges = [(a, b) for a, b in ranges if a // unit == (b - 1) // unit]
+        return np.array(ranges, dtype=np.int64).reshape(-1, 2)
+
     def _index(self, scene: Scene) -> list[tuple]:
         frames = scene.extra["frames"]
-        if self.adaptive:
-            ranges = np.array(adaptive_windows(frames, self.frames_per_window, self.points), dtype=np.int64)
-            starts, ends = ranges[:, 0], ranges[:, 1]
-        else:
-            starts = window_starts(int(frames[0]), int(frames[-1]), self.frames_per_window, self.stride)
-            ends = starts + self.frames_per_window
+        ranges = np.concatenate([self._ranges(frames, o) for o in shift_offsets(self.frames_per_window, self.shifts)])
+        starts, ends = ranges[:, 0], ranges[:, 1]
         lo = np.searchsorted(frames, starts, "left")
         hi = np.searchsorted(frames, ends, "left")
         labelled = np.concatenate([[0], np.cumsum(self.labelled(scene)[scene.extra["order"]])])

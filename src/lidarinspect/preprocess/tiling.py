@@ -14,10 +14,13 @@ import math
 import numpy as np
 
 __all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk", "frame_spacing", "auto_frame_stride",
-           "MAX_FRAME_STRIDE"]
+           "shift_offsets", "shifted_adaptive_windows", "run_spans", "MAX_FRAME_STRIDE", "MAX_SHIFTS"]
 
 #: the largest frame stride ``auto_frame_stride`` picks
 MAX_FRAME_STRIDE = 4
+
+#: the most window passes ``shift_offsets`` gives (``segment --shifts``)
+MAX_SHIFTS = 8
 
 
 def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:
@@ -59,6 +62,50 @@ def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[
         block = f // width
         held += c
     out.append((start, (block + 1) * width))
+    return out
+
+
+def shift_offsets(width: int, shifts: int) -> list[int]:
+    """The frame offsets of ``shifts`` window passes, spread evenly over one window width:
+    ``round(i * width / shifts)`` for i < shifts (pass 0 is the plain windows). A point gets one
+    sample per pass, each cut at other frames, so it is labelled from other neighbourhoods."""
+    if isinstance(shifts, bool) or not isinstance(shifts, int) or not 1 <= shifts <= min(MAX_SHIFTS, width):
+        raise ValueError(f"shifts must be a whole number in 1..{min(MAX_SHIFTS, width)}, got {shifts!r}")
+    return sorted({int(round(i * width / shifts)) for i in range(shifts)})
+
+
+def shifted_adaptive_windows(frames: np.ndarray, width: int, budget: int, offset: int,
+                             span: tuple[int, int] | None = None) -> list[tuple[int, int]]:
+    """:func:`adaptive_windows` with its aligned blocks moved ``offset`` frames earlier:
+    ``[k·width - offset, (k+1)·width - offset)``. ``offset`` 0 gives the plain windows. With
+    ``span`` ``(lo, hi)`` (``frames`` all inside it: one run of a tile), only the windows of blocks
+    wholly inside the span are kept: a block that reaches past it would be cut to a part window,
+    which the model labels worse than no window, so its frames get no sample from this pass."""
+    if offset == 0:
+        return adaptive_windows(frames, width, budget)
+    ranges = [(a - offset, b - offset) for a, b in adaptive_windows(np.asarray(frames) + offset, width, budget)]
+    if span is None:
+        return ranges
+    lo, hi = span
+    inside = []
+    for a, b in ranges:
+        block = (a + offset) // width * width - offset
+        if block >= lo and block + width <= hi:
+            inside.append((a, b))
+    return inside
+
+
+def run_spans(frames: np.ndarray, unit: int) -> list[tuple[slice, tuple[int, int]]]:
+    """The runs ``[j·unit, (j+1)·unit)`` of sorted ``frames``: (slice into ``frames``, span) each."""
+    frames = np.asarray(frames)
+    if frames.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(frames // unit)) + 1
+    bounds = [0, *cuts.tolist(), len(frames)]
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        j = int(frames[a]) // unit
+        out.append((slice(a, b), (j * unit, (j + 1) * unit)))
     return out
 
 

@@ -18,11 +18,13 @@ import numpy as np
 
 from ..preprocess.tiling import (
     MAX_FRAME_STRIDE,
-    adaptive_windows,
     auto_frame_stride,
     block_edges,
     cover_chunk,
     frame_spacing,
+    run_spans,
+    shift_offsets,
+    shifted_adaptive_windows,
     window_starts,
 )
 from ._plan import SamplingPlan
@@ -38,7 +40,11 @@ def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarra
 
 def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) -> np.ndarray:
     """The tile number of every point: aligned runs of ``tile_windows`` window widths (of each
-    interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's)."""
+    interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's).
+    With ``plan.shifts`` > 1 and a fixed stride, ``tile_windows`` is rounded up to a multiple of
+    ``MAX_FRAME_STRIDE``: shifted windows are cut at those multiples, so none spans two tiles."""
+    if plan.shifts > 1 and plan.frame_stride != "auto":
+        tile_windows = -(-tile_windows // MAX_FRAME_STRIDE) * MAX_FRAME_STRIDE
     return np.floor_divide(frame, plan.frames_per_window * _unit_strides(plan) * tile_windows)
 
 
@@ -54,44 +60,66 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
     """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``).
     With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m;
     with 'auto', m is decided for each aligned run of ``MAX_FRAME_STRIDE`` window widths from the
-    frame spacing of its own points (so a tile, which holds whole runs, always decides alike)."""
-    if plan.frame_stride != "auto":
-        yield from _dealt(xyz, frame, np.arange(len(frame)), plan, int(plan.frame_stride), seed)
+    frame spacing of its own points (so a tile, which holds whole runs, always decides alike).
+    Shifted passes (``plan.shifts``) keep only their windows inside a run (see
+    :func:`~lidarinspect.preprocess.tiling.shifted_adaptive_windows`)."""
+    run = plan.frames_per_window * MAX_FRAME_STRIDE
+    if plan.frame_stride != "auto":  # runs of MAX_FRAME_STRIDE widths of each sub-survey (the tiles' unit)
+        yield from _dealt(xyz, frame, np.arange(len(frame)), plan, int(plan.frame_stride), seed, unit=run)
         return
-    unit = frame // (plan.frames_per_window * MAX_FRAME_STRIDE)
+    unit = frame // run
     order = np.argsort(unit, kind="stable")
     for rows in np.split(order, np.flatnonzero(np.diff(unit[order])) + 1):
         if len(rows) == 0:
             continue
         m = auto_frame_stride(frame_spacing(frame[rows], xyz[rows, 2]), plan.trained_spacing)
-        yield from _dealt(xyz, frame[rows], rows, plan, m, seed)
+        k = int(unit[rows[0]])
+        yield from _dealt(xyz, frame[rows], rows, plan, m, seed, span=(k * run, (k + 1) * run))
 
 
-def _dealt(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan, m: int,
-           seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """The windows of the points ``rows`` (frames ``frame``) dealt into ``m`` sub-surveys."""
-    if m == 1:
-        yield from _frame_windows(xyz, frame, rows, plan, _key(seed, 1, 0))
-        return
+def _dealt(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan, m: int, seed: int,
+           unit: int | None = None, span: tuple[int, int] | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The windows of the points ``rows`` (frames ``frame``) dealt into ``m`` sub-surveys; ``span``:
+    the one run (original frames) the rows lie in, or ``unit``: the rows' runs are the multiples of
+    it in each sub-survey's frames."""
     for r in range(m):
-        own = frame % m == r
-        yield from _frame_windows(xyz, frame[own] // m, rows[own], plan, _key(seed, m, r))
+        own = frame % m == r if m > 1 else slice(None)
+        sub = None
+        if span is not None:  # the run's frames g * m + r in [lo, hi), as sub-survey frames g
+            sub = (-((r - span[0]) // m), (span[1] - 1 - r) // m + 1)
+        yield from _frame_windows(xyz, frame[own] // m, rows[own], plan, _key(seed, m, r), unit, sub)
 
 
-def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan,
-                   key: list[int]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Samples (indices ``rows[...]`` into ``xyz``) of the windows of the points ``rows`` with frames ``frame``."""
+def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan, key: list[int],
+                   unit: int | None = None, span: tuple[int, int] | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Samples (indices ``rows[...]`` into ``xyz``) of the windows of the points ``rows`` with frames
+    ``frame``: one pass per offset of ``plan.shifts`` (pass 0: the plain windows; the others only
+    inside ``span``, or inside each run of ``unit`` frames)."""
     if len(frame) == 0:
         return
     perm = np.argsort(frame, kind="stable")
     order, fs = rows[perm], frame[perm]
     width = plan.frames_per_window
+    for offset in shift_offsets(width, plan.shifts):
+        if offset == 0 or (span is None and unit is None):
+            parts = [(slice(None), span)]
+        else:
+            parts = [(slice(None), span)] if span is not None else run_spans(fs, unit)
+        for part, run in parts:
+            yield from _pass_windows(xyz, order[part], fs[part], plan, key, offset, run if offset else None)
+
+
+def _pass_windows(xyz: np.ndarray, order: np.ndarray, fs: np.ndarray, plan: SamplingPlan, key: list[int],
+                  offset: int, span: tuple[int, int] | None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    width = plan.frames_per_window
     if plan.adaptive:
-        ranges = adaptive_windows(fs, width, plan.points)
-    else:
-        first = int(fs[0]) - int(fs[0]) % width  # align fixed windows on multiples of the width too
+        ranges = shifted_adaptive_windows(fs, width, plan.points, offset, span)
+    else:  # align fixed windows on multiples of the width (less the offset) too
+        first = int(fs[0]) - (int(fs[0]) + offset) % width
         starts = window_starts(first, int(fs[-1]), width, int(plan.stride or width))
         ranges = [(int(s), int(s) + width) for s in starts]
+        if span is not None:
+            ranges = [(a, b) for a, b in ranges if a >= span[0] and b <= span[1]]
     for f0, f1 in ranges:
         lo, hi = np.searchsorted(fs, [f0, f1], "left")
         if hi <= lo:
@@ -100,7 +128,7 @@ def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: S
         center = xyz[cand].mean(axis=0)
         if plan.recenter == "travel":
             center[:2] = 0.0
-        for idx in _chunks(cand, plan.points, [*key, f0]):
+        for idx in _chunks(cand, plan.points, [*key, f0, offset] if offset else [*key, f0]):
             yield idx, center
 
 

@@ -31,7 +31,7 @@ def settings_of(seg: Segmenter) -> dict[str, Any]:
     """The keyword arguments that rebuild ``seg`` in a worker, with one torch thread."""
     return {"model": seg.model_spec, "scene": seg.scene, "backend": seg.backend_name, "batch_size": seg.batch_size,
             "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing, "tta": seg.tta, "refine": seg.refine,
-            "block_stride": seg.block_stride, "frame_stride": seg.frame_stride, "knn": seg.knn,
+            "shifts": seg.shifts, "block_stride": seg.block_stride, "frame_stride": seg.frame_stride, "knn": seg.knn,
             "kernels": seg.kernels}
 
 

@@ -25,7 +25,8 @@ from ..deploy import ALIASES, BACKENDS, KERNELS, KNN_BACKENDS, KNN_SEARCHES, mak
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..models.refine import check_refinable, vertical_droppers
 from ..preprocess.features import mirror_x, model_features
-from ._plan import SamplingPlan, check_frame_stride
+from ..preprocess.tiling import MAX_SHIFTS
+from ._plan import SamplingPlan, check_frame_stride, check_intensity_scale
 from ._samples import block_samples, window_samples
 
 __all__ = ["Segmenter", "Prediction", "guess_scene", "SCENES"]
@@ -97,6 +98,14 @@ class Segmenter:
             catenary test scenes the shipped model's dropper IoU rose from 64.51 to 72.37 % and its
             mIoU from 88.43 to 89.43 %. Catenary models only (a model without 'dropper' and
             'catenary wire' classes is refused).
+        shifts: frame-window (catenary) models: label every point from this many passes of
+            windows, their aligned blocks a window width / ``shifts`` frames apart, and sum the
+            evidence, so a point near one pass's window edge is labelled from the middle of
+            another's (``shifts`` × the model time). On the held-out catenary test scenes the shipped
+            model's mIoU rose from 88.70 (1) to 89.57 (2) and 89.73 % (4); with ``tta`` and
+            ``refine`` from 90.20 to 90.98 % (4). Shifted windows never cross a run of 4 window
+            widths (the tiles' unit), so the labels still do not depend on chunks, tiles or engine.
+            Block (building) models refuse more than 1: their blocks overlap already (``block_stride``).
         knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
             :class:`lidarinspect.deploy.TorchBackend`): ``"grid"`` (the default: a grid of cells
             per sample, exact; ~4× faster than the KD-tree on catenary windows, ~2× on building
@@ -117,7 +126,7 @@ class Segmenter:
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
                  frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused",
-                 refine: bool = False) -> None:
+                 refine: bool = False, shifts: int = 1) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -139,6 +148,9 @@ class Segmenter:
             raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
         self.block_stride = block_stride
         self.frame_stride = check_frame_stride(frame_stride)
+        if isinstance(shifts, bool) or not isinstance(shifts, int) or not 1 <= shifts <= MAX_SHIFTS:
+            raise ParameterError(f"shifts must be a whole number in 1..{MAX_SHIFTS}, got {shifts!r}")
+        self.shifts = shifts
         self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
 
     def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
@@ -154,7 +166,7 @@ class Segmenter:
             if self.refine:
                 check_refinable(ckpt.schema)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
-                    .with_frame_stride(self.frame_stride))
+                    .with_frame_stride(self.frame_stride).with_shifts(self.shifts))
             name = ALIASES.get(self.backend_name, self.backend_name)
             knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
             if name == "torch":
@@ -205,6 +217,9 @@ class Segmenter:
         if missing:
             raise MissingField(f"the model '{ckpt.model_name}' needs input fields {missing}, which "
                                f"{cloud.source or 'the cloud'} lacks; pick another --model")
+        if "intensity" in cloud.fields:
+            name = (ckpt.contract.get("pretrained") or {}).get("name") or ckpt.model_name
+            check_intensity_scale(cloud.fields["intensity"], plan, name, str(cloud.source or "the cloud"))
         batch_idx: list[np.ndarray] = []
         batch_x: list[np.ndarray] = []
         count = 0

@@ -84,8 +84,10 @@ def cast_frames(
     s: np.ndarray,
     v: float,
     pattern: tuple[np.ndarray, np.ndarray, np.ndarray],
+    element_gain: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Ranges, labels, elements, intensities (F, B) for frames at true chainages ``s``."""
+    """Ranges, labels, elements, intensities (F, B) for frames at true chainages ``s``
+    (``element_gain``: remission factor per element id, None = the class table alone)."""
     pu, pv, pw = pattern
     a = sensor.angles
     n_f, n_b, k = len(s), len(a), len(pw)
@@ -120,7 +122,7 @@ def cast_frames(
     any_hit = np.flatnonzero(((face >= 0) & (dist <= sensor.max_range)).any(axis=1))
     if any_hit.size:
         r, lab, el, inten = combine(
-            sensor, dist[any_hit], face[any_hit], normals, d.reshape(-1, 3)[any_hit], pw, caster.mesh
+            sensor, dist[any_hit], face[any_hit], normals, d.reshape(-1, 3)[any_hit], pw, caster.mesh, element_gain
         )
         out_r[any_hit], out_l[any_hit], out_e[any_hit], out_i[any_hit] = r, lab, el, inten
     shape = (n_f, n_b)
@@ -130,6 +132,7 @@ def cast_frames(
 def _first_echo(
     sensor: Any, dist: np.ndarray, face: np.ndarray, normals: np.ndarray, beam_dir: np.ndarray, w: np.ndarray,
     mesh: LabelledMesh,
+    element_gain: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per beam of (n, K) sub-ray hits: ranges (inf where missed), the nearest range, face indices,
     the nearest sub-ray's face, the first-echo mask, the sub-rays' signal and energy (0 outside the echo)."""
@@ -139,6 +142,9 @@ def _first_echo(
     lab = np.where(hit, mesh.label[fidx], 255)
     cos = np.abs(np.einsum("nkc,nc->nk", normals[fidx], beam_dir))
     rem = REMISSION[lab]
+    if element_gain is not None:
+        el = mesh.element[fidx]
+        rem = rem * np.where(el >= 0, element_gain[np.maximum(el, 0)], np.float32(1.0))
     r0 = r.min(axis=1)
     k0 = np.argmin(r, axis=1)
     rows = np.arange(len(r))
@@ -182,9 +188,10 @@ def combine(
     beam_dir: np.ndarray,
     w: np.ndarray,
     mesh: LabelledMesh,
+    element_gain: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """First-echo range, label / element (``sensor.label_rule``) and intensity per beam from its (n, K) sub-ray hits."""
-    r, r0, fidx, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh)
+    r, r0, fidx, f0, group, signal, energy = _first_echo(sensor, dist, face, normals, beam_dir, w, mesh, element_gain)
     f_lab = _label_face(sensor, r, fidx, f0, group, energy, mesh)
     e_sum = energy.sum(axis=1)
     detected = np.isfinite(r0) & (e_sum >= 0.10 / sensor.range_at_10pct_m**2)

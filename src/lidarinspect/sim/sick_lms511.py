@@ -58,6 +58,10 @@ Intensity (RSSI-like, 0–255 float32): ``255 · Σ_first echo w · remission(la
 |cos(incidence)|`` times ``1 + intensity_noise · N(0, 1)``; remission per class from
 :data:`REMISSION` (rough 905 nm values: copper/bronze wires 0.3–0.35, aluminium tubes
 0.5, painted or galvanised steel masts 0.25, brown porcelain insulators 0.2, clutter 0.3).
+With ``remission_spread=σ > 0`` each element's remission is its class value times
+``exp(σ · N(0, 1))``, one draw per element (weathering, paint, material batches: two
+droppers of one line need not return alike); the draws come from their own generator
+seeded by the scan seed, so σ = 0 (the default) gives exactly the scan it always gave.
 
 Motion. Frame ``i`` is taken at ``t_i = i / scan_hz`` at true chainage
 ``start + speed · t_i``; beam ``j`` fires ``(a_j - a_0) / (2π · scan_hz)`` later
@@ -148,6 +152,7 @@ class SickLMS511:
         echo_separation_m: surfaces closer than this form one (mixed) echo.
         range_at_10pct_m: detection range of a full beam on 10 % remission.
         intensity_noise: relative 1σ of the intensity.
+        remission_spread: per-element log-normal σ of the remission (0 = the class table).
     """
 
     def __init__(
@@ -168,6 +173,7 @@ class SickLMS511:
         range_at_10pct_m: float = 40.0,
         intensity_noise: float = 0.03,
         label_rule: str = "nearest",
+        remission_spread: float = 0.0,
     ) -> None:
         res_key = next((k for k in _RESOLUTIONS if abs(float(angular_resolution_deg) - k) < 2e-4), None)
         if res_key is None:
@@ -198,6 +204,10 @@ class SickLMS511:
             )
         if not (echo_separation_m > 0 and range_at_10pct_m > 0 and intensity_noise >= 0):
             raise ParameterError("echo_separation_m and range_at_10pct_m must be > 0, intensity_noise >= 0")
+        if not 0 <= float(remission_spread) <= 2:
+            raise ParameterError(
+                f"remission_spread is a log-normal σ in [0, 2] (0.3 ≈ ±35 % between elements), got {remission_spread!r}"
+            )
         if label_rule not in LABEL_RULES:
             raise ParameterError(f"label_rule must be one of {', '.join(LABEL_RULES)}, got {label_rule!r}")
         self.angular_resolution_deg = res_key
@@ -215,6 +225,7 @@ class SickLMS511:
         self.range_at_10pct_m = float(range_at_10pct_m)
         self.intensity_noise = float(intensity_noise)
         self.label_rule = label_rule
+        self.remission_spread = float(remission_spread)
         step = _RESOLUTIONS[res_key]
         n = int(math.floor(fov / step + 1e-6))
         self.angles_deg = 90.0 - n * step / 2 + step * np.arange(n + 1)
@@ -252,6 +263,7 @@ class SickLMS511:
             "range_at_10pct_m",
             "intensity_noise",
             "label_rule",
+            "remission_spread",
         )
         return {
             "model": "SICK LMS511-20100 PRO (HR)",
@@ -273,6 +285,14 @@ class SickLMS511:
     def statistical_sigma(r: Any) -> np.ndarray:
         """1σ statistical error (m) at range ``r``."""
         return np.interp(np.asarray(r, np.float64), _BAND_R, _STATISTICAL)
+
+    def _element_gain(self, mesh: LabelledMesh, seed: int) -> np.ndarray | None:
+        """(max element id + 1,) remission factor per element, or None when ``remission_spread`` is 0."""
+        if self.remission_spread == 0 or mesh.element.size == 0:
+            return None
+        n = int(max(mesh.element.max(), 0)) + 1
+        draws = np.random.default_rng([int(seed), 0x5E11]).standard_normal(n)
+        return np.exp(self.remission_spread * draws).astype(np.float32)
 
     # -- scanning --------------------------------------------------------------------------
     def scan(
@@ -328,6 +348,7 @@ class SickLMS511:
         label = np.full((n_frames, n_beams), 255, np.uint8)
         element = np.full((n_frames, n_beams), -1, np.int32)
         intensity = np.zeros((n_frames, n_beams), np.float32)
+        element_gain = self._element_gain(scene_mesh, seed)
         refine = (
             beams.frames_near_thin(scene_mesh, track, s_true, self.beam_diameter(beams.REFINE_RANGE) / 2)
             if self.footprint
@@ -338,7 +359,9 @@ class SickLMS511:
             per_chunk = max(1, _RAYS_PER_CHUNK // (n_beams * len(pattern[0])))
             for c in range(0, len(frames_idx), per_chunk):
                 idx = frames_idx[c : c + per_chunk]
-                r, lab, el, inten = beams.cast_frames(self, caster, normals, track, s_true[idx], v, pattern)
+                r, lab, el, inten = beams.cast_frames(
+                    self, caster, normals, track, s_true[idx], v, pattern, element_gain
+                )
                 ranges[idx], label[idx], element[idx], intensity[idx] = r, lab, el, inten
 
         # range errors and output steps, on the returns only (in frame-major order, so one seed

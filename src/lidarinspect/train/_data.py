@@ -21,7 +21,14 @@ from torch.utils.data import DataLoader
 
 from ..core.errors import ParameterError, ReadError, SchemaMismatch
 from ..core.schema import IGNORE, ClassSchema, get_schema
-from ..data import CatenaryWindows, PointDataset, RoomBlocks, S3DISFolder, as_source
+from ..data import (
+    CatenaryWindows,
+    PointDataset,
+    RoomBlocks,
+    S3DISFolder,
+    as_source,
+    field_percentile,
+)
 from ..data import augment as aug
 from ..io import read as read_cloud
 from ..io.manifest import MANIFEST_NAME, SPLITS, Manifest, SceneEntry
@@ -182,6 +189,10 @@ def build_data(cfg: TrainConfig) -> DataBundle:
                 "block_size": cfg.block_size, "stride": cfg.block_stride}
     norm.update({"rgb": "divided by 255 (uint8) or 65535 (uint16)", "room_xyz": "(xyz - scene min) / scene extent",
                  "intensity_scale": cfg.intensity_scale, "rotate_axis": axis})
+    if "intensity" in features:  # the raw scale it was trained on, checked when it segments (FieldScaleMismatch)
+        p99 = field_percentile(source, "train", "intensity")
+        if p99 is not None:
+            norm["intensity_p99"] = p99
     root = getattr(source, "root", None)
     where = Path(cfg.data) if source_kind != "manifest" or root is None else Path(root) / MANIFEST_NAME
     description = {
