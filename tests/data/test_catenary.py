@@ -235,3 +235,31 @@ def test_shifted_passes_put_every_point_in_one_window_per_pass(catenary_dir, clo
         assert (seen[sid][inner] == 2).all()
     with pytest.raises(ParameterError, match="shifts"):
         CatenaryWindows(catenary_dir, "train", shifts=7, **common)  # more passes than frames in a window
+
+
+def test_moving_windows_end_on_other_frames_each_epoch(catenary_dir, clouds):
+    common = dict(points=50, frames_per_window=6, adaptive=True, skip_unlabelled=False)
+    moving = CatenaryWindows(catenary_dir, "train", moving=True, **common)
+    plain = CatenaryWindows(catenary_dir, "train", **common)
+    assert moving.windows() == plain.windows() and moving.offset == 0  # epoch 0: the plain windows
+    seen_offsets = set()
+    for epoch in range(1, 6):
+        moving.set_epoch(epoch)
+        seen_offsets.add(moving.offset)
+        covered = {sid: np.zeros(40, int) for sid in ("cat-1", "cat-2")}
+        for sid, a, b in moving.windows():
+            assert 0 < b - a <= 6
+            covered[sid][max(a, 0):b] += 1
+        for sid in covered:  # every frame of the scene in exactly one window of this epoch
+            frames = np.unique(clouds[sid].fields["frame"])
+            assert (covered[sid][frames] == 1).all()
+        assert moving[len(moving) - 1]["points"].shape == (50, 3)  # the index follows the new windows
+    assert len(seen_offsets - {0}) >= 3  # other frames each epoch
+    again = CatenaryWindows(catenary_dir, "train", moving=True, **common)
+    again.set_epoch(3)
+    moving.set_epoch(3)
+    assert again.windows() == moving.windows()  # drawn from (seed, epoch): reproducible, resumable
+    plain.set_epoch(3)
+    assert plain.windows() == CatenaryWindows(catenary_dir, "train", **common).windows()  # not moving: unchanged
+    with pytest.raises(ParameterError, match="do not combine"):
+        CatenaryWindows(catenary_dir, "train", moving=True, shifts=2, **common)

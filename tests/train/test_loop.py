@@ -238,6 +238,13 @@ def test_a_model_that_reads_intensity_records_the_scale_it_was_trained_on(sim_di
     assert "intensity_p99" not in build_data(_cfg(sim_dir, tmp_path)).normalization  # an xyz model reads none
 
 
+def test_moving_windows_move_the_training_windows_only(sim_dir, tmp_path):
+    data = build_data(_cfg(sim_dir, tmp_path, moving_windows=True, adaptive_windows=True))
+    assert data.train.moving and not data.val.moving  # validation scores the plain windows, as evaluate does
+    res = fit(_cfg(sim_dir, tmp_path / "run", moving_windows=True, adaptive_windows=True, epochs=2))
+    assert res.epoch == 2 and load_checkpoint(res.last).contract["config"]["moving_windows"] is True
+
+
 def test_plain_folder_without_validation(tmp_path):
     """A folder of labelled LAS files (frame field) and no 'val' file: best follows last."""
     rng = np.random.default_rng(0)

@@ -54,6 +54,8 @@ def train(
     recenter: Annotated[_S, _opt("Windows: auto | travel (keep sensor x, y; centre z) | centroid.")] = None,
     adaptive_windows: Annotated[_B, _opt("Windows: also end a window before it holds more than --points points.",
                                          "--adaptive-windows/--fixed-windows")] = None,
+    moving_windows: Annotated[_B, _opt("Windows: move the training windows by an offset drawn per epoch, so their "
+                                       "ends fall on other frames each epoch.", "--moving-windows/--still-windows")] = None,
     block_size: Annotated[_F, _opt("Room block edge in metres (default 1.0).")] = None,
     block_stride: Annotated[_F, _opt("Metres between block starts (default 0.5).")] = None,
     test_area: Annotated[_I, _opt("S3DIS test area (default 5).")] = None,

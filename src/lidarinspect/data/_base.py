@@ -110,10 +110,16 @@ class PointDataset(Dataset):
         self._scenes: dict[int, Scene] = {}
         self.cover = bool(cover)
         self._items: list[tuple[int, tuple]] = []
+        self._samples: list[tuple[int, int]] = []
+        self._build_items()
+
+    def _build_items(self) -> None:
+        """Index every scene's windows / blocks (items) and their samples (item, part)."""
+        self._items = []
         for i in range(len(self.entries)):
             self._items.extend((i, p) for p in self._index(self._scene(i)))
         # one entry per sample: (item, part); parts > 0 only with cover
-        self._samples: list[tuple[int, int]] = []
+        self._samples = []
         for item, (i, params) in enumerate(self._items):
             parts = 1
             if self.cover:

@@ -80,9 +80,14 @@ class CatenaryWindows(PointDataset):
         cover: every point of every window is in some sample (see :mod:`._base`); for
             evaluation and segmentation.
         shifts: passes of windows, each pass's aligned blocks ``frames_per_window / shifts``
-            frames further along (pass 0: the plain windows); shifted windows are cut at runs of
-            ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` cuts them. Each point is then in
-            ``shifts`` windows: ``evaluate --shifts`` sums their evidence.
+            frames further along (pass 0: the plain windows); a shifted pass keeps only its blocks
+            inside a run of ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` does, so a point is
+            in one window of pass 0 and of each pass whose block around it stays inside its run:
+            ``evaluate --shifts`` sums their evidence.
+        moving: training: every epoch (:meth:`set_epoch`) moves the aligned blocks by an offset
+            drawn from ``(seed, epoch)`` in ``[0, frames_per_window)``, so the windows' ends fall on
+            other frames each epoch (epoch 0 and ``moving=False``: the plain windows). Not with
+            ``shifts`` > 1.
     """
 
     owner = "CatenaryWindows"
@@ -107,6 +112,7 @@ class CatenaryWindows(PointDataset):
         adaptive: bool = False,
         cover: bool = False,
         shifts: int = 1,
+        moving: bool = False,
     ) -> None:
         if recenter not in RECENTER:
             raise ParameterError(f"{self.owner}: recenter must be one of {', '.join(RECENTER)}, got {recenter!r}")
@@ -118,6 +124,10 @@ class CatenaryWindows(PointDataset):
         if self.shifts > min(MAX_SHIFTS, self.frames_per_window):
             raise ParameterError(f"{self.owner}: shifts must be at most {min(MAX_SHIFTS, self.frames_per_window)} "
                                  f"(and the window width), got {shifts}")
+        self.moving = bool(moving)
+        if self.moving and self.shifts > 1:
+            raise ParameterError(f"{self.owner}: moving windows (training) and shifts (evaluation) do not combine")
+        self.offset = 0  # of this epoch's windows (moving)
         self._spacing: dict[str, float | None] = {}
         super().__init__(
             manifest_or_folder, split, points=points, features=features, augment=augment,
@@ -141,17 +151,31 @@ class CatenaryWindows(PointDataset):
         values = [v for v in self._spacing.values() if v is not None]
         return float(np.median(values)) if values else None
 
+    def set_epoch(self, epoch: int) -> None:
+        """Draw other points (and augmentations) for every item from now on; with ``moving``, cut
+        the windows at this epoch's offset too."""
+        super().set_epoch(epoch)
+        if not self.moving:
+            return
+        offset = 0 if self.epoch == 0 else int(
+            np.random.default_rng([self.seed, self.epoch, 0x5F1F7]).integers(0, self.frames_per_window))
+        if offset != self.offset:
+            self.offset = offset
+            self._build_items()
+
     def _ranges(self, frames: np.ndarray, offset: int) -> np.ndarray:
         """(n, 2) [start, end) frames of the windows of one pass (a shifted pass: only its windows
         inside a run of ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` cuts them)."""
         width = self.frames_per_window
+        if self.adaptive and self.offset:  # this epoch's moved windows (training: no run to keep inside)
+            return np.array(shifted_adaptive_windows(frames, width, self.points, self.offset), dtype=np.int64).reshape(-1, 2)
         if self.adaptive and offset == 0:
             return np.array(adaptive_windows(frames, width, self.points), dtype=np.int64).reshape(-1, 2)
         if self.adaptive:
             ranges = [r for part, span in run_spans(frames, width * MAX_FRAME_STRIDE)
                       for r in shifted_adaptive_windows(frames[part], width, self.points, offset, span)]
             return np.array(ranges, dtype=np.int64).reshape(-1, 2)
-        starts = window_starts(int(frames[0]) - offset, int(frames[-1]), width, self.stride)
+        starts = window_starts(int(frames[0]) - offset - self.offset, int(frames[-1]), width, self.stride)
         ranges = [(int(a), int(a) + width) for a in starts]
         if offset:
             unit = width * MAX_FRAME_STRIDE

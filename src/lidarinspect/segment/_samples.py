@@ -42,7 +42,8 @@ def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) ->
     """The tile number of every point: aligned runs of ``tile_windows`` window widths (of each
     interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's).
     With ``plan.shifts`` > 1 and a fixed stride, ``tile_windows`` is rounded up to a multiple of
-    ``MAX_FRAME_STRIDE``: shifted windows are cut at those multiples, so none spans two tiles."""
+    ``MAX_FRAME_STRIDE``: shifted passes keep only their blocks inside runs of that many widths, so
+    none spans two tiles."""
     if plan.shifts > 1 and plan.frame_stride != "auto":
         tile_windows = -(-tile_windows // MAX_FRAME_STRIDE) * MAX_FRAME_STRIDE
     return np.floor_divide(frame, plan.frames_per_window * _unit_strides(plan) * tile_windows)
@@ -101,16 +102,18 @@ def _frame_windows(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: S
     order, fs = rows[perm], frame[perm]
     width = plan.frames_per_window
     for offset in shift_offsets(width, plan.shifts):
-        if offset == 0 or (span is None and unit is None):
-            parts = [(slice(None), span)]
-        else:
-            parts = [(slice(None), span)] if span is not None else run_spans(fs, unit)
+        if offset == 0:  # the plain windows never cross a run
+            yield from _pass_windows(xyz, order, fs, plan, key, 0, None)
+            continue
+        parts = run_spans(fs, unit) if span is None and unit is not None else [(slice(None), span)]
         for part, run in parts:
-            yield from _pass_windows(xyz, order[part], fs[part], plan, key, offset, run if offset else None)
+            yield from _pass_windows(xyz, order[part], fs[part], plan, key, offset, run)
 
 
 def _pass_windows(xyz: np.ndarray, order: np.ndarray, fs: np.ndarray, plan: SamplingPlan, key: list[int],
                   offset: int, span: tuple[int, int] | None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The samples of one pass's windows over the sorted frames ``fs`` (points ``order``); ``span``:
+    keep only the blocks inside it (a shifted pass over one run)."""
     width = plan.frames_per_window
     if plan.adaptive:
         ranges = shifted_adaptive_windows(fs, width, plan.points, offset, span)

@@ -101,11 +101,13 @@ class Segmenter:
         shifts: frame-window (catenary) models: label every point from this many passes of
             windows, their aligned blocks a window width / ``shifts`` frames apart, and sum the
             evidence, so a point near one pass's window edge is labelled from the middle of
-            another's (``shifts`` × the model time). On the held-out catenary test scenes the shipped
-            model's mIoU rose from 88.70 (1) to 89.57 (2) and 89.73 % (4); with ``tta`` and
-            ``refine`` from 90.20 to 90.98 % (4). Shifted windows never cross a run of 4 window
-            widths (the tiles' unit), so the labels still do not depend on chunks, tiles or engine.
-            Block (building) models refuse more than 1: their blocks overlap already (``block_stride``).
+            another's (``shifts`` × the model time). On the held-out catenary test scenes
+            ``evaluate --knn model`` printed the shipped model's mIoU 88.44 % (1) and 89.36 % (4);
+            with ``tta`` and ``refine`` 90.17 % and 90.88 % (4). A shifted pass keeps only its blocks
+            inside a run of 4 window widths (the tiles' unit; a block cut at a run's end would be a
+            part window, which scored below none), so the labels still do not depend on chunks, tiles
+            or engine. Block (building) models refuse more than 1: their blocks overlap already
+            (``block_stride``).
         knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
             :class:`lidarinspect.deploy.TorchBackend`): ``"grid"`` (the default: a grid of cells
             per sample, exact; ~4× faster than the KD-tree on catenary windows, ~2× on building

@@ -33,6 +33,7 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..io.las import LasChunkWriter
 from ..preprocess.tiling import frame_spacing
+from ._plan import check_intensity_scale
 from ._samples import window_tile_key
 from ._xy_tiles import label_xy_tiles
 from .engine import Segmenter, guess_scene
@@ -235,6 +236,9 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
         raise ParameterError(f"{src}: the file holds no points")
     scene = scene or seg.scene or guess_scene(first)
     ckpt, backend, plan = seg.load(scene)
+    if "intensity" in first.fields:  # refuse another intensity scale before any work, naming the file
+        check_intensity_scale(first.fields["intensity"], plan,
+                              (ckpt.contract.get("pretrained") or {}).get("name") or ckpt.model_name, str(src))
     truth_field = "label" if "label" in first.fields else None
     spacing = frame_spacing(seg._frames(first), first.xyz[:, 2]) if plan.kind == "windows" else None
     tile_windows = tile_windows if tile_windows is not None else getattr(engine, "tile_windows", LocalTiles.tile_windows)

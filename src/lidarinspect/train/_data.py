@@ -171,7 +171,8 @@ def build_data(cfg: TrainConfig) -> DataBundle:
         if dataset == "windows":
             return CatenaryWindows(source, split, frames_per_window=cfg.frames_per_window,
                                    stride=cfg.window_stride, recenter=recenter,
-                                   adaptive=cfg.adaptive_windows, **common)
+                                   adaptive=cfg.adaptive_windows, moving=cfg.moving_windows and not cover,
+                                   **common)
         return RoomBlocks(source, split, block_size=cfg.block_size, stride=cfg.block_stride, **common)
 
     train = make("train", build_augment(cfg, axis))

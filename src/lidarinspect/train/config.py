@@ -63,6 +63,8 @@ class TrainConfig:
     'centroid' centres every axis; 'auto' is 'travel' for simulated catenary manifests (made
     with eq. 7) and 'centroid' for anything else. ``adaptive_windows`` also ends a window
     before it would hold more than ``points`` points (dense masts get short windows).
+    ``moving_windows`` moves the training windows' aligned blocks by an offset drawn per epoch,
+    so their ends fall on other frames each epoch (validation keeps the plain windows).
     Validation covers every point of every window or block (``cover``), as evaluation does.
     """
 
@@ -81,6 +83,7 @@ class TrainConfig:
     window_stride: int | None = None
     recenter: str = "auto"
     adaptive_windows: bool = False
+    moving_windows: bool = False
     block_size: float = 1.0
     block_stride: float = 0.5
     test_area: int | None = 5
