@@ -209,7 +209,7 @@ def test_adaptive_and_cover_score_every_point_once_or_more(catenary_dir, clouds)
 
 
 def test_shifted_passes_put_every_point_in_one_window_per_pass(catenary_dir, clouds):
-    from lidarinspect.preprocess.tiling import MAX_FRAME_STRIDE
+    from lidarinspect.preprocess.tiling import MAX_FRAME_STRIDE, SHIFT_RUN_WINDOWS
 
     common = dict(points=50, frames_per_window=6, adaptive=True, cover=True, skip_unlabelled=False)
     plain = CatenaryWindows(catenary_dir, "train", **common)
@@ -217,8 +217,9 @@ def test_shifted_passes_put_every_point_in_one_window_per_pass(catenary_dir, clo
     assert set(plain.windows()) < set(two.windows())  # pass 0 is the plain windows
     edges = {(sid, b) for sid, _, b in plain.windows()}
     assert any((sid, e) in edges for sid, a, b in two.windows() for e in range(a + 1, b))  # pass 1 straddles them
-    unit = 6 * MAX_FRAME_STRIDE
-    assert all(a // unit == (b - 1) // unit for _, a, b in two.windows())  # inside runs of 4 widths
+    unit, stride_run = 6 * SHIFT_RUN_WINDOWS, 6 * MAX_FRAME_STRIDE
+    assert all(a // unit == (b - 1) // unit for _, a, b in two.windows())  # inside runs of 16 widths
+    assert any(a // stride_run != (b - 1) // stride_run for _, a, b in two.windows())  # not cut at 4 widths
     held: dict[int, tuple[str, set]] = {}  # window (item) -> the points its cover chunks hold
     for i in range(len(two)):
         s = two[i]

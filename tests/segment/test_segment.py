@@ -386,12 +386,17 @@ def test_shifted_window_passes_add_evidence_and_do_not_depend_on_tiles(tmp_path,
     assert both.samples > plain.samples and not np.array_equal(both.labels, plain.labels)
     one = Segmenter(model="robotnet-catenary", batch_size=32, shifts=1).predict(cloud)
     assert np.array_equal(one.labels, plain.labels) and np.allclose(one.logp, plain.logp)
-    # shifted windows are cut at runs of 4 window widths, so tiles and chunks do not change a label
+    # shifted windows are cut at runs of 16 window widths (960 frames, 38 m here), so tiles and chunks
+    # do not change a label: 150 m is 4 tiles of 16 widths
+    assert cloud.fields["frame"].max() > 3 * 960
     forward, _, _ = label_stream([cloud[i:i + 5000] for i in range(0, len(cloud), 5000)], two, "catenary")
+    tiled, _, _ = label_stream([cloud[i:i + 3000] for i in range(0, len(cloud), 3000)], two, "catenary",
+                               tile_windows=3)  # 'auto': tiles of 4 x 3 widths rounded up to 16
     fixed = Segmenter(model="robotnet-catenary", batch_size=32, shifts=2, frame_stride=1)
     small, _, _ = label_stream([cloud[i:i + 3000] for i in range(0, len(cloud), 3000)], fixed, "catenary",
-                               tile_windows=2)  # rounded up to 4 widths
-    assert np.array_equal(forward, both.labels) and np.array_equal(small, both.labels)
+                               tile_windows=2)  # rounded up to 16 widths
+    assert np.array_equal(forward, both.labels) and np.array_equal(tiled, both.labels)
+    assert np.array_equal(small, both.labels)
     result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "s.las"), "--no-progress",
                                       "--shifts", "2"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output

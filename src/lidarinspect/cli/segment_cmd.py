@@ -77,7 +77,7 @@ def segment(
                                          "held-out test scenes: dropper IoU 64.51 -> 72.37 %, mIoU 88.43 -> 89.43 %).")] = False,
     shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
                                         "each cut 1/N of a window further along, and sum the evidence (N times the "
-                                        "time; held-out test scenes: mIoU 88.44 -> 89.36 % with 4).")] = 1,
+                                        "time; held-out test scenes: mIoU 88.44 -> 89.58 % with 4).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "

@@ -33,8 +33,8 @@ import torch
 
 from ..core.errors import ParameterError
 from ..preprocess.tiling import (
-    MAX_FRAME_STRIDE,
     MAX_SHIFTS,
+    SHIFT_RUN_WINDOWS,
     adaptive_windows,
     frame_spacing,
     run_spans,
@@ -81,7 +81,7 @@ class CatenaryWindows(PointDataset):
             evaluation and segmentation.
         shifts: passes of windows, each pass's aligned blocks ``frames_per_window / shifts``
             frames further along (pass 0: the plain windows); a shifted pass keeps only its blocks
-            inside a run of ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` does, so a point is
+            inside a run of ``SHIFT_RUN_WINDOWS`` widths, as ``segment --shifts`` does, so a point is
             in one window of pass 0 and of each pass whose block around it stays inside its run:
             ``evaluate --shifts`` sums their evidence.
         moving: training: every epoch (:meth:`set_epoch`) moves the aligned blocks by an offset
@@ -165,20 +165,20 @@ class CatenaryWindows(PointDataset):
 
     def _ranges(self, frames: np.ndarray, offset: int) -> np.ndarray:
         """(n, 2) [start, end) frames of the windows of one pass (a shifted pass: only its windows
-        inside a run of ``MAX_FRAME_STRIDE`` widths, as ``segment --shifts`` cuts them)."""
+        inside a run of ``SHIFT_RUN_WINDOWS`` widths, as ``segment --shifts`` cuts them)."""
         width = self.frames_per_window
         if self.adaptive and self.offset:  # this epoch's moved windows (training: no run to keep inside)
             return np.array(shifted_adaptive_windows(frames, width, self.points, self.offset), dtype=np.int64).reshape(-1, 2)
         if self.adaptive and offset == 0:
             return np.array(adaptive_windows(frames, width, self.points), dtype=np.int64).reshape(-1, 2)
         if self.adaptive:
-            ranges = [r for part, span in run_spans(frames, width * MAX_FRAME_STRIDE)
+            ranges = [r for part, span in run_spans(frames, width * SHIFT_RUN_WINDOWS)
                       for r in shifted_adaptive_windows(frames[part], width, self.points, offset, span)]
             return np.array(ranges, dtype=np.int64).reshape(-1, 2)
         starts = window_starts(int(frames[0]) - offset - self.offset, int(frames[-1]), width, self.stride)
         ranges = [(int(a), int(a) + width) for a in starts]
         if offset:
-            unit = width * MAX_FRAME_STRIDE
+            unit = width * SHIFT_RUN_WINDOWS
             ranges = [(a, b) for a, b in ranges if a // unit == (b - 1) // unit]
         return np.array(ranges, dtype=np.int64).reshape(-1, 2)
 

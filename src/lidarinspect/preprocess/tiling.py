@@ -14,13 +14,19 @@ import math
 import numpy as np
 
 __all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk", "frame_spacing", "auto_frame_stride",
-           "shift_offsets", "shifted_adaptive_windows", "run_spans", "MAX_FRAME_STRIDE", "MAX_SHIFTS"]
+           "shift_offsets", "shifted_adaptive_windows", "run_spans", "MAX_FRAME_STRIDE", "MAX_SHIFTS",
+           "SHIFT_RUN_WINDOWS"]
 
 #: the largest frame stride ``auto_frame_stride`` picks
 MAX_FRAME_STRIDE = 4
 
 #: the most window passes ``shift_offsets`` gives (``segment --shifts``)
 MAX_SHIFTS = 8
+
+#: shifted passes keep only their blocks inside aligned runs of this many window widths (a multiple
+#: of ``MAX_FRAME_STRIDE``; tiles hold whole runs), so a tile never needs its neighbours' points:
+#: one block in 16 of each shifted pass is left out (stop 36 cut at 4 widths: one in 4)
+SHIFT_RUN_WINDOWS = 16
 
 
 def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..preprocess.tiling import (
     MAX_FRAME_STRIDE,
+    SHIFT_RUN_WINDOWS,
     auto_frame_stride,
     block_edges,
     cover_chunk,
@@ -41,11 +42,12 @@ def _chunks(cand: np.ndarray, points: int, key: list[int]) -> Iterator[np.ndarra
 def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) -> np.ndarray:
     """The tile number of every point: aligned runs of ``tile_windows`` window widths (of each
     interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's).
-    With ``plan.shifts`` > 1 and a fixed stride, ``tile_windows`` is rounded up to a multiple of
-    ``MAX_FRAME_STRIDE``: shifted passes keep only their blocks inside runs of that many widths, so
-    none spans two tiles."""
-    if plan.shifts > 1 and plan.frame_stride != "auto":
-        tile_windows = -(-tile_windows // MAX_FRAME_STRIDE) * MAX_FRAME_STRIDE
+    With ``plan.shifts`` > 1, tiles are rounded up to whole runs of ``SHIFT_RUN_WINDOWS`` widths
+    (of the sub-survey; 'auto': of the survey's frames): shifted passes keep only their blocks
+    inside such a run, so none spans two tiles."""
+    if plan.shifts > 1:
+        unit = SHIFT_RUN_WINDOWS if plan.frame_stride != "auto" else SHIFT_RUN_WINDOWS // MAX_FRAME_STRIDE
+        tile_windows = -(-tile_windows // unit) * unit
     return np.floor_divide(frame, plan.frames_per_window * _unit_strides(plan) * tile_windows)
 
 
@@ -61,21 +63,39 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
     """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``).
     With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m;
     with 'auto', m is decided for each aligned run of ``MAX_FRAME_STRIDE`` window widths from the
-    frame spacing of its own points (so a tile, which holds whole runs, always decides alike).
-    Shifted passes (``plan.shifts``) keep only their windows inside a run (see
+    frame spacing of its own points (so a tile, which holds whole runs, always decides alike), and
+    the runs of one ``SHIFT_RUN_WINDOWS``-width run that got the same m are windowed together.
+    Shifted passes (``plan.shifts``) keep only their windows inside such a span (see
     :func:`~lidarinspect.preprocess.tiling.shifted_adaptive_windows`)."""
-    run = plan.frames_per_window * MAX_FRAME_STRIDE
-    if plan.frame_stride != "auto":  # runs of MAX_FRAME_STRIDE widths of each sub-survey (the tiles' unit)
-        yield from _dealt(xyz, frame, np.arange(len(frame)), plan, int(plan.frame_stride), seed, unit=run)
+    width = plan.frames_per_window
+    if plan.frame_stride != "auto":  # runs of SHIFT_RUN_WINDOWS widths of each sub-survey (inside a tile)
+        yield from _dealt(xyz, frame, np.arange(len(frame)), plan, int(plan.frame_stride), seed,
+                          unit=width * SHIFT_RUN_WINDOWS)
         return
+    for rows, m, span in _stride_spans(xyz, frame, plan):
+        yield from _dealt(xyz, frame[rows], rows, plan, m, seed, span=span)
+
+
+def _stride_spans(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan) -> list[tuple[np.ndarray, int, tuple[int, int]]]:
+    """'auto' frame stride: (rows, m, span) for each stretch of consecutive runs of
+    ``MAX_FRAME_STRIDE`` widths inside one run of ``SHIFT_RUN_WINDOWS`` widths that got the same
+    stride m from their own frame spacing."""
+    run = plan.frames_per_window * MAX_FRAME_STRIDE
+    per_group = SHIFT_RUN_WINDOWS // MAX_FRAME_STRIDE
     unit = frame // run
     order = np.argsort(unit, kind="stable")
+    out: list[tuple[np.ndarray, int, tuple[int, int]]] = []
     for rows in np.split(order, np.flatnonzero(np.diff(unit[order])) + 1):
         if len(rows) == 0:
             continue
         m = auto_frame_stride(frame_spacing(frame[rows], xyz[rows, 2]), plan.trained_spacing)
         k = int(unit[rows[0]])
-        yield from _dealt(xyz, frame[rows], rows, plan, m, seed, span=(k * run, (k + 1) * run))
+        if out and out[-1][1] == m and (out[-1][2][1] // run - 1) // per_group == k // per_group:
+            prev_rows, _, (lo, _) = out[-1]
+            out[-1] = (np.concatenate([prev_rows, rows]), m, (lo, (k + 1) * run))
+        else:
+            out.append((rows, m, (k * run, (k + 1) * run)))
+    return out
 
 
 def _dealt(xyz: np.ndarray, frame: np.ndarray, rows: np.ndarray, plan: SamplingPlan, m: int, seed: int,
