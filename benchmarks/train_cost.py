@@ -39,9 +39,10 @@ def main() -> None:
     import torch
 
     from lidarinspect.cli import main as cli
+    from lidarinspect.core import get_schema
+    from lidarinspect.data import CatenaryWindows
     from lidarinspect.models import create_model
-    from lidarinspect.train._data import build_data, make_loader
-    from lidarinspect.train.config import TrainConfig
+    from lidarinspect.train import TrainConfig
     from lidarinspect.train.loop import make_loss, make_optimizer, train_step
 
     torch.set_num_threads(args.threads)
@@ -50,10 +51,9 @@ def main() -> None:
         data_dir = args.work / "data"
         if not (data_dir / "manifest.json").is_file():
             cli(["simulate", "catenary", "--km", "0.5", "--seed", "1000", "--split", "train", "-o", str(data_dir)])
-    cfg = TrainConfig(data=str(data_dir), model="robotnet", points=300, frames_per_window=60, adaptive_windows=True,
-                      batch_size=16, epochs=1, lr=0.003, out=str(args.work / "out"), progress=False)
-    data = build_data(cfg)
-    loader = make_loader(data.train, cfg, shuffle=True, epoch=1)
+    cfg = TrainConfig(data=str(data_dir), model="robotnet", lr=0.003)  # the optimiser Table 1 trains with
+    train = CatenaryWindows(data_dir, "train", points=300, frames_per_window=60, adaptive=True, recenter="travel")
+    loader = torch.utils.data.DataLoader(train, batch_size=16, shuffle=True, generator=torch.Generator().manual_seed(0))
     per_epoch = len(loader)
     batches = []
     for b in loader:
@@ -66,7 +66,7 @@ def main() -> None:
     nets = {}
     for name in names:
         torch.manual_seed(0)
-        model = create_model(name, num_classes=len(data.schema), in_channels=int(batches[0]["points"].shape[-1]))
+        model = create_model(name, num_classes=len(get_schema("catenary")), in_channels=int(batches[0]["points"].shape[-1]))
         nets[name] = (model, make_optimizer(model, cfg), make_loss())
         model, opt, loss = nets[name]
         train_step(model, warm, opt, loss)  # warm-up (first-call allocations, JIT)

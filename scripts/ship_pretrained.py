@@ -54,8 +54,11 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         "", "## Training data (simulated; no real data ships or is downloaded)",
         f"- Source: {data.get('kind')} manifest made by `lidarinspect simulate` ({data.get('dataset')} samples).",
     ]
-    for split in ("train", "val", "test"):
-        ids = scenes.get(split) or []
+    tested = sorted(test.get("scenes") or scenes.get("test") or [])  # the scenes scored below
+    seen = set(scenes.get("train") or []) | set(scenes.get("val") or [])
+    if seen & set(tested):
+        raise SystemExit(f"test scenes {sorted(seen & set(tested))} were trained or validated on: not held out")
+    for split, ids in (("train", scenes.get("train") or []), ("val", scenes.get("val") or []), ("test", tested)):
         lines.append(f"- {split}: {len(ids)} scenes: {', '.join(ids) if ids else '–'}")
     lines += [
         "- The test scenes' seeds were never trained or validated on.",

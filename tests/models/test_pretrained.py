@@ -146,9 +146,7 @@ def test_the_training_script_makes_each_shipped_model_as_its_contract_says(name:
             assert int(flags["epochs"]) == stage["epochs"] and float(flags["lr"]) == pytest.approx(stage["lr"])
 
 
-def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
-    """scripts/ship_pretrained.py's stage list for a run started with ``--init robotnet-catenary``:
-    the shipped contract's own stages (its ancestors' checkpoints are not in the package), then the run."""
+def _ship_script():
     import importlib.util
     from pathlib import Path
 
@@ -157,6 +155,26 @@ def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
     assert spec is not None and spec.loader is not None
     ship = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ship)
+    return ship
+
+
+def test_a_card_lists_the_test_scenes_it_scored_and_refuses_any_trained_on() -> None:
+    """The card's test line names the scenes the held-out figures come from (the evaluated report's,
+    which may be more than the run's own test split), and a scene also trained on is refused."""
+    ship = _ship_script()
+    contract = load_pretrained("robotnet-catenary").contract
+    test = {**contract["metrics"]["test"], "scenes": {"catenary-s3001": 10, "catenary-s3000": 5, "catenary-s3100": 7}}
+    card = ship.card_markdown("robotnet-catenary", contract, test, 1, 60.0, 1.0, "cmd", 2)
+    assert "- test: 3 scenes: catenary-s3000, catenary-s3001, catenary-s3100\n" in card
+    trained = contract["data"]["scenes"]["train"][0]
+    with pytest.raises(SystemExit, match=trained):
+        ship.card_markdown("robotnet-catenary", contract, {**test, "scenes": {trained: 1}}, 1, 60.0, 1.0, "cmd", 2)
+
+
+def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
+    """scripts/ship_pretrained.py's stage list for a run started with ``--init robotnet-catenary``:
+    the shipped contract's own stages (its ancestors' checkpoints are not in the package), then the run."""
+    ship = _ship_script()
     shipped = load_pretrained("robotnet-catenary").contract["stages"]
     run = {"config": {"epochs": 2, "lr": 1e-4, "class_weights": "none"}, "epoch": 1,
            "data": {"scenes": {"train": ["a", "b", "c"]}}, "init": {"from": "robotnet-catenary"}}

@@ -74,10 +74,10 @@ def segment(
                                       "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
     refine: Annotated[bool, typer.Option("--refine", help="Catenary models: messenger points right above a "
                                          "dropper point of their scan frame become dropper (droppers hang vertically; "
-                                         "held-out test scenes: dropper IoU 64.51 -> 72.37 %, mIoU 88.43 -> 89.43 %).")] = False,
+                                         "held-out test scenes: dropper IoU 69.53 -> 76.44 %, mIoU 89.76 -> 90.64 %).")] = False,
     shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
                                         "each cut 1/N of a window further along, and sum the evidence (N times the "
-                                        "time; held-out test scenes: mIoU 88.44 -> 89.58 % with 4).")] = 1,
+                                        "time; held-out test scenes: mIoU 89.76 -> 90.64 % with 4).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "
