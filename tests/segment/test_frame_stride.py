@@ -14,7 +14,7 @@ from lidarinspect.core.errors import ParameterError
 from lidarinspect.models.pretrained import resolve_checkpoint
 from lidarinspect.preprocess.tiling import auto_frame_stride, frame_spacing
 from lidarinspect.segment import SamplingPlan, Segmenter, label_stream, segment_file
-from lidarinspect.segment._samples import window_samples
+from lidarinspect.segment._samples import window_samples, window_tile_key
 from lidarinspect.segment.stream import FrameStream
 
 
@@ -173,3 +173,25 @@ def test_auto_picks_the_stride_per_stretch_of_track_from_the_frames(slow_survey)
     a = [i.tolist() for i, _ in window_samples(cloud.xyz, frames, blind, 0)]
     b = [i.tolist() for i, _ in window_samples(cloud.xyz, frames, plain, 0)]
     assert a == b
+
+
+@pytest.mark.parametrize("shifts", [1, 2])
+def test_auto_stride_windows_do_not_depend_on_the_tiles(slow_survey, shifts):
+    """Stride 3 (1.2 cm frames): a sub-survey's windows do not line up with the runs of 4 widths the
+    stride is decided in, so windowing two runs together would change them; every tile, cut as
+    ``window_tile_key`` cuts (without shifts at any run, with them at runs of 16 widths), must
+    give the very samples the whole survey gives."""
+    _, cloud = slow_survey
+    frames = np.asarray(cloud.fields["frame"]).astype(np.int64)
+    xyz = cloud.xyz.copy()
+    xyz[:, 2] *= 0.75
+    plan = SamplingPlan(**{**Segmenter(model="robotnet-catenary").load("catenary")[2].__dict__, "shifts": shifts})
+    assert auto_frame_stride(frame_spacing(frames, xyz[:, 2]), plan.trained_spacing) == 3
+    whole = sorted(tuple(sorted(idx.tolist())) for idx, _ in window_samples(xyz, frames, plan, 0))
+    key = window_tile_key(frames, plan, 1)
+    assert len(np.unique(key)) >= (4 if shifts > 1 else 8)
+    tiled = []
+    for k in np.unique(key):
+        rows = np.flatnonzero(key == k)
+        tiled += [tuple(sorted(rows[idx].tolist())) for idx, _ in window_samples(xyz[rows], frames[rows], plan, 0)]
+    assert sorted(tiled) == whole

@@ -63,8 +63,8 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
     """Samples of the frame windows of one tile (aligned windows: see ``preprocess.tiling``).
     With ``plan.frame_stride`` m > 1, the windows of each sub-survey f mod m = r, on frames f // m;
     with 'auto', m is decided for each aligned run of ``MAX_FRAME_STRIDE`` window widths from the
-    frame spacing of its own points (so a tile, which holds whole runs, always decides alike), and
-    the runs of one ``SHIFT_RUN_WINDOWS``-width run that got the same m are windowed together.
+    frame spacing of its own points (so a tile, which holds whole runs, always decides alike); with
+    shifts, the runs of one ``SHIFT_RUN_WINDOWS``-width run that got the same m are windowed together.
     Shifted passes (``plan.shifts``) keep only their windows inside such a span (see
     :func:`~lidarinspect.preprocess.tiling.shifted_adaptive_windows`)."""
     width = plan.frames_per_window
@@ -77,11 +77,13 @@ def window_samples(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan, seed:
 
 
 def _stride_spans(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan) -> list[tuple[np.ndarray, int, tuple[int, int]]]:
-    """'auto' frame stride: (rows, m, span) for each stretch of consecutive runs of
-    ``MAX_FRAME_STRIDE`` widths inside one run of ``SHIFT_RUN_WINDOWS`` widths that got the same
-    stride m from their own frame spacing."""
+    """'auto' frame stride: (rows, m, span) for each run of ``MAX_FRAME_STRIDE`` widths, stride m
+    from its own frame spacing; with ``plan.shifts`` > 1 (tiles then hold whole runs of
+    ``SHIFT_RUN_WINDOWS`` widths) the runs of one such run that got the same m, one after the other
+    among those holding points, as one stretch. Without shifts, tiles are cut at any run, so each
+    run is its own stretch (for m = 3 a stretch's windows straddle its runs' ends)."""
     run = plan.frames_per_window * MAX_FRAME_STRIDE
-    per_group = SHIFT_RUN_WINDOWS // MAX_FRAME_STRIDE
+    per_group = SHIFT_RUN_WINDOWS // MAX_FRAME_STRIDE if plan.shifts > 1 else 1
     unit = frame // run
     order = np.argsort(unit, kind="stable")
     out: list[tuple[np.ndarray, int, tuple[int, int]]] = []
