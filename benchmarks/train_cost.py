@@ -1,6 +1,6 @@
 """Training cost of the five Table 1 models, measured side by side in one process.
 
-    python benchmarks/train_cost.py [--data SCENES] [--batches 12] [--repeats 3] [--threads 2]
+    python benchmarks/train_cost.py [--data SCENES] [--batches 24] [--repeats 3] [--threads 2]
         [--models robotnet,pointnet,pointnet2_ssg,pointnet2_msg,lin_knn] [--work runs/train_cost]
 
 ``benchmarks/table1.py`` prints each model's training wall time, but its runs may share the cores
@@ -28,7 +28,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", type=Path, default=None, help="a simulated catenary folder (default: simulate one scene)")
     p.add_argument("--models", default=MODELS)
-    p.add_argument("--batches", type=int, default=12)
+    p.add_argument("--batches", type=int, default=24)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--work", type=Path, default=Path("runs/train_cost"))
