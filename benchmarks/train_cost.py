@@ -5,8 +5,8 @@
 
 ``benchmarks/table1.py`` prints each model's training wall time, but its runs may share the cores
 (stop 34's five ran 2-5 at a time), so those minutes do not compare models. This benchmark does:
-the same batches (Table 1's windows: 300 points, adaptive windows of <= 60 frames, batch 16, drawn
-by ``lidarinspect train``'s own loader from the ``train`` split of ``--data``; without it one 0.5 km
+the same batches (Table 1's windows: 300 points, adaptive windows of <= 60 frames recentred on the
+travel axis, batch 16, shuffled with seed 0 from the ``train`` split of ``--data``; without it one 0.5 km
 scene is simulated into ``--work``) go through one optimisation step (``train.loop.train_step``:
 forward, NLL loss, backward, Adam, what ``lidarinspect train`` runs) of every model in turn, batch by
 batch, so a slower or busier moment hits all models alike. Each figure is the median over
