@@ -68,8 +68,7 @@ def main() -> None:
         torch.manual_seed(0)
         model = create_model(name, num_classes=len(get_schema("catenary")), in_channels=int(batches[0]["points"].shape[-1]))
         nets[name] = (model, make_optimizer(model, cfg), make_loss())
-        model, opt, loss = nets[name]
-        train_step(model, warm, opt, loss)  # warm-up (first-call allocations, JIT)
+        train_step(model, warm, nets[name][1], nets[name][2])  # warm-up (first-call allocations, JIT)
     totals: dict[str, list[float]] = {n: [] for n in names}
     for _ in range(args.repeats):
         acc = dict.fromkeys(names, 0.0)

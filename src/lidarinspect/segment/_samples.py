@@ -87,16 +87,18 @@ def _stride_spans(xyz: np.ndarray, frame: np.ndarray, plan: SamplingPlan) -> lis
     unit = frame // run
     order = np.argsort(unit, kind="stable")
     out: list[tuple[np.ndarray, int, tuple[int, int]]] = []
+    last = None  # (group, m) of the stretch in out[-1]
     for rows in np.split(order, np.flatnonzero(np.diff(unit[order])) + 1):
         if len(rows) == 0:
             continue
         m = auto_frame_stride(frame_spacing(frame[rows], xyz[rows, 2]), plan.trained_spacing)
         k = int(unit[rows[0]])
-        if out and out[-1][1] == m and (out[-1][2][1] // run - 1) // per_group == k // per_group:
+        if last == (k // per_group, m):
             prev_rows, _, (lo, _) = out[-1]
             out[-1] = (np.concatenate([prev_rows, rows]), m, (lo, (k + 1) * run))
         else:
             out.append((rows, m, (k * run, (k + 1) * run)))
+        last = (k // per_group, m)
     return out
 
 
