@@ -64,7 +64,7 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         "- The test scenes' seeds were never trained or validated on.",
         "", "## Training budget",
         f"- Epochs: {contract.get('epoch')} of {cfg.get('epochs')} (best validation epoch kept), batch {cfg.get('batch_size')}, "
-        f"Adam lr {cfg.get('lr')} ({cfg.get('scheduler')}), class weights {cfg.get('class_weights')}, "
+        f"Adam lr {cfg.get('lr')} ({cfg.get('scheduler')}), class weights {cfg.get('class_weights')}{_share(cfg)}, "
         f"augmentation {cfg.get('augment') or 'none'}, seed {cfg.get('seed')}.",
         f"- Wall time: {seconds / 60:.1f} min of training on a 2-core CPU (torch {torch.__version__}, "
         f"{threads} threads); held-out evaluation {eval_seconds:.0f} s.",
@@ -109,6 +109,7 @@ def training_stages(contract: dict[str, Any], path: Path | None) -> list[dict[st
             seconds = sum(r["seconds"] for r in read_log(log))
         stages.append({"checkpoint": str(path) if path is not None else None, "epoch": contract.get("epoch"),
                        "epochs": cfg.get("epochs"), "lr": cfg.get("lr"), "class_weights": cfg.get("class_weights"),
+                       "common_share": cfg.get("common_share", 1.0),
                        "train_scenes": len(((contract.get("data") or {}).get("scenes") or {}).get("train") or []),
                        "seconds": seconds})
         init = contract.get("init")
@@ -125,6 +126,12 @@ def training_stages(contract: dict[str, Any], path: Path | None) -> list[dict[st
     return stages[::-1]
 
 
+def _share(stage: dict[str, Any]) -> str:
+    """', 20 % of the common-class windows per epoch' when a stage trained with ``common_share`` < 1."""
+    share = stage.get("common_share")
+    return f", {100 * share:.0f} % of the common-class windows per epoch" if share is not None and share < 1 else ""
+
+
 def _stage_lines(stages: list[dict[str, Any]]) -> list[str]:
     if len(stages) < 2:
         return []
@@ -135,7 +142,7 @@ def _stage_lines(stages: list[dict[str, Any]]) -> list[str]:
             continue
         spent = f", {st['seconds'] / 60:.1f} min" if st.get("seconds") else ""
         lines.append(f"  {i}. {st['train_scenes']} train scenes, epoch {st['epoch']} of {st['epochs']} kept, "
-                     f"lr {st['lr']} (cosine), class weights {st['class_weights']}{spent}")
+                     f"lr {st['lr']} (cosine), class weights {st['class_weights']}{_share(st)}{spent}")
     total = sum(st.get("seconds") or 0 for st in stages)
     lines.append(f"- Wall time of all stages together: {total / 60:.1f} min of training.")
     return lines

@@ -176,11 +176,14 @@ def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
     the shipped contract's own stages (its ancestors' checkpoints are not in the package), then the run."""
     ship = _ship_script()
     shipped = load_pretrained("robotnet-catenary").contract["stages"]
-    run = {"config": {"epochs": 2, "lr": 1e-4, "class_weights": "none"}, "epoch": 1,
+    run = {"config": {"epochs": 2, "lr": 1e-4, "class_weights": "none", "common_share": 0.25}, "epoch": 1,
            "data": {"scenes": {"train": ["a", "b", "c"]}}, "init": {"from": "robotnet-catenary"}}
     stages = ship.training_stages(run, None)
     assert len(shipped) >= 2
     assert stages[:-1] == shipped
     assert not any(st.get("unreadable") for st in stages)
     assert stages[-1] == {"checkpoint": None, "epoch": 1, "epochs": 2, "lr": 1e-4, "class_weights": "none",
-                          "train_scenes": 3, "seconds": None}
+                          "common_share": 0.25, "train_scenes": 3, "seconds": None}
+    lines = ship._stage_lines(stages)
+    assert lines[-2].endswith("class weights none, 25 % of the common-class windows per epoch")
+    assert "common-class" not in lines[1]  # a stage that drew every window says nothing of it

@@ -44,7 +44,8 @@ def test_wrong_type_names_the_field(field, value):
     "field, value",
     [("epochs", 0), ("batch_size", 0), ("lr", 0.0), ("scheduler", "linear"), ("class_weights", "median"),
      ("features", ["rgb", "xyz"]), ("split_ratios", [1.0, 0.0]), ("device", "tpu"), ("patience", 0),
-     ("val_split", "train"), ("rotate_axis", "w"), ("intensity_scale", 0.0)],
+     ("val_split", "train"), ("rotate_axis", "w"), ("intensity_scale", 0.0), ("common_share", 0.0),
+     ("common_share", 1.5)],
 )
 def test_out_of_range_names_the_field(field, value):
     with pytest.raises(ParameterError, match=f"'{field}'"):

@@ -12,12 +12,18 @@ from lidarinspect import io
 from lidarinspect.core import PointCloud
 from lidarinspect.core.errors import ParameterError, SchemaMismatch
 from lidarinspect.core.metrics import ConfusionMatrix
+from lidarinspect.data.samplers import common_samples, sample_class_counts
 from lidarinspect.io.manifest import SceneEntry, update_manifest
 from lidarinspect.models import create_model
 from lidarinspect.sim.survey import simulate_catenary_survey, write_catenary_survey
 from lidarinspect.train import LOG_COLUMNS, TrainConfig, fit, load_checkpoint, read_log
 from lidarinspect.train import loop as loop_mod
-from lidarinspect.train._data import build_data, inverse_frequency_weights, make_loader
+from lidarinspect.train._data import (
+    build_data,
+    epoch_sampler,
+    inverse_frequency_weights,
+    make_loader,
+)
 from lidarinspect.train.loop import make_loss, train_step
 
 
@@ -243,6 +249,28 @@ def test_moving_windows_move_the_training_windows_only(sim_dir, tmp_path):
     assert data.train.moving and not data.val.moving  # validation scores the plain windows, as evaluate does
     res = fit(_cfg(sim_dir, tmp_path / "run", moving_windows=True, adaptive_windows=True, epochs=2))
     assert res.epoch == 2 and load_checkpoint(res.last).contract["config"]["moving_windows"] is True
+
+
+def test_common_share_trains_on_every_rarer_window_and_a_share_of_the_wire_only_ones(sim_dir, tmp_path):
+    cfg = _cfg(sim_dir, tmp_path, common_share=0.3, max_batches_per_epoch=None)
+    data = build_data(cfg)
+    sampler = epoch_sampler(data.train, cfg, 8, None)
+    assert epoch_sampler(data.train, cfg, 8, sampler) is sampler  # built once (the windows stay put)
+    assert epoch_sampler(data.train, cfg.replace(common_share=1.0), 8, None) is None
+    _, common = common_samples(sample_class_counts(data.train, 8))
+    assert 0 < common.sum() < len(common)  # a 60 m survey has wire-only spans and masts / droppers
+    windows = data.train.windows()
+    rare = {windows[i][1] for i in np.flatnonzero(~common)}
+    seen = [int(f[0]) for batch in make_loader(data.train, cfg, True, epoch=1, sampler=sampler) for f in batch["frames"]]
+    assert len(seen) == len(set(seen)) == len(rare) + round(0.3 * common.sum()) < len(data.train)
+    assert rare <= set(seen)
+    full = fit(cfg.replace(out=str(tmp_path / "full"), epochs=2, max_batches_per_epoch=2))
+    part = fit(cfg.replace(out=str(tmp_path / "part"), epochs=2, max_batches_per_epoch=2),
+               on_epoch_end=lambda epoch, row: epoch == 1)
+    resumed = fit(cfg.replace(out=str(tmp_path / "part"), epochs=2, max_batches_per_epoch=2), resume=part.last)
+    a, b = load_checkpoint(full.last), load_checkpoint(resumed.last)
+    assert all(torch.equal(a.state_dict[k], b.state_dict[k]) for k in a.state_dict)
+    assert b.contract["config"]["common_share"] == 0.3
 
 
 def test_plain_folder_without_validation(tmp_path):

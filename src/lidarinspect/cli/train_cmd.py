@@ -71,6 +71,8 @@ def train(
     step_size: Annotated[_I, _opt("Epochs between steps of the step schedule (default 10).")] = None,
     gamma: Annotated[_F, _opt("Factor of the step schedule (default 0.5).")] = None,
     class_weights: Annotated[_S, _opt("none | inverse-frequency | sqrt-inverse-frequency (from the train split).")] = None,
+    common_share: Annotated[_F, _opt("Share of the training windows holding only common classes (>= 20 % of the "
+                                     "points: the two wires) drawn each epoch; the rest are all drawn (default 1).")] = None,
     regularizer_weight: Annotated[_F, _opt("Weight of model.regularizer() (PointNet T-Net, default 1e-3).")] = None,
     augment: Annotated[list[str] | None, _opt("Augmentation, repeatable: rotate, flip, jitter, scale, dropout[:k=v,...] (flip: mirror x, the two sides of the track).")] = None,
     rotate_axis: Annotated[_S, _opt("Rotation axis: auto (y for catenary, z for rooms) | x | y | z.")] = None,

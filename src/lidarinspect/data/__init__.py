@@ -20,6 +20,7 @@ from .augment import Compose, Jitter, RandomDropout, RandomRotate, RandomScale
 from .blocks import RoomBlocks, block_edges
 from .catenary import CatenaryWindows, adaptive_windows, window_starts
 from .s3dis import S3DISFolder
+from .samplers import CommonShareSampler
 from .splits import SPLITS, assert_disjoint, scenes_for_split, split_counts, split_for_seed
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "CatenaryWindows",
     "RoomBlocks",
     "S3DISFolder",
+    "CommonShareSampler",
     "Scene",
     "SceneSource",
     "as_source",

@@ -30,6 +30,7 @@ from ..data import (
     field_percentile,
 )
 from ..data import augment as aug
+from ..data.samplers import CommonShareSampler
 from ..io import read as read_cloud
 from ..io.manifest import MANIFEST_NAME, SPLITS, Manifest, SceneEntry
 from .config import TrainConfig, parse_augment
@@ -231,7 +232,23 @@ def loader_generator(seed: int, epoch: int) -> torch.Generator:
     return g
 
 
-def make_loader(ds: PointDataset, cfg: TrainConfig, shuffle: bool, epoch: int = 0) -> DataLoader:
-    """A DataLoader over ``ds`` (shuffled with :func:`loader_generator` when ``shuffle``)."""
+def make_loader(ds: PointDataset, cfg: TrainConfig, shuffle: bool, epoch: int = 0,
+                sampler: CommonShareSampler | None = None) -> DataLoader:
+    """A DataLoader over ``ds`` (shuffled with :func:`loader_generator` when ``shuffle``); with a
+    ``sampler`` (``cfg.common_share`` < 1), the samples it draws for ``epoch``, in its order."""
+    if sampler is not None:
+        sampler.set_epoch(epoch)
+        return DataLoader(ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.num_workers, drop_last=False)
     return DataLoader(ds, batch_size=cfg.batch_size, shuffle=shuffle, num_workers=cfg.num_workers,
                       generator=loader_generator(cfg.seed, epoch) if shuffle else None, drop_last=False)
+
+
+def epoch_sampler(ds: PointDataset, cfg: TrainConfig, num_classes: int,
+                  previous: CommonShareSampler | None) -> CommonShareSampler | None:
+    """The training sampler of an epoch (None: every sample, shuffled): built once, or after every
+    :meth:`~PointDataset.set_epoch` with moving windows (their windows change per epoch)."""
+    if cfg.common_share >= 1:
+        return None
+    if previous is not None and not cfg.moving_windows:
+        return previous
+    return CommonShareSampler(ds, cfg.common_share, num_classes, seed=cfg.seed)

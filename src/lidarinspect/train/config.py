@@ -66,6 +66,10 @@ class TrainConfig:
     ``moving_windows`` moves the training windows' aligned blocks by an offset drawn per epoch,
     so their ends fall on other frames each epoch (validation keeps the plain windows).
     Validation covers every point of every window or block (``cover``), as evaluation does.
+    ``common_share`` < 1: each epoch draws every training sample that holds a rarer class but only
+    this share of those holding nothing but common classes (each >= 20 % of the split's labelled
+    points: a catenary survey's two wires), a fresh draw per epoch
+    (:class:`lidarinspect.data.samplers.CommonShareSampler`).
     """
 
     data: str = ""
@@ -99,6 +103,7 @@ class TrainConfig:
     step_size: int = 10
     gamma: float = 0.5
     class_weights: str = "none"
+    common_share: float = 1.0
     regularizer_weight: float = 1e-3
     augment: list[str] = field(default_factory=list)
     rotate_axis: str = "auto"
@@ -137,6 +142,8 @@ class TrainConfig:
         for name in ("lr", "block_size", "block_stride", "intensity_scale"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"config field '{name}' must be > 0, got {getattr(self, name)}")
+        if not 0 < self.common_share <= 1:
+            raise ParameterError(f"config field 'common_share' must be in (0, 1], got {self.common_share}")
         for name in ("weight_decay", "min_lr", "regularizer_weight", "gamma"):
             if getattr(self, name) < 0:
                 raise ParameterError(f"config field '{name}' must be >= 0, got {getattr(self, name)}")

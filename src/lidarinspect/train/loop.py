@@ -44,7 +44,7 @@ from ..models.checkpoint import (
     save_state,
 )
 from ..models.segments import forward_distinct, search_for
-from ._data import DataBundle, build_data, inverse_frequency_weights, make_loader
+from ._data import DataBundle, build_data, epoch_sampler, inverse_frequency_weights, make_loader
 from ._log import CSVLog, EpochProgress
 from .config import TrainConfig, load_config
 
@@ -285,11 +285,13 @@ def fit(config: TrainConfig | dict, resume: str | Path | None = None, on_epoch_e
     result = TrainResult(cfg, out, out / "last.safetensors", out / "best.safetensors", log.path, start - 1,
                          best_epoch, best, False)
     names = data.schema.names
+    sampler = None
     with EpochProgress(cfg.progress, console) as bars:
         for epoch in range(start, cfg.epochs + 1):
             t0 = time.perf_counter()
             data.train.set_epoch(epoch - 1)
-            loader = make_loader(data.train, cfg, shuffle=True, epoch=epoch)
+            sampler = epoch_sampler(data.train, cfg, len(names), sampler)
+            loader = make_loader(data.train, cfg, shuffle=True, epoch=epoch, sampler=sampler)
             n_batches = min(len(loader), cfg.max_batches_per_epoch or len(loader))
             lr = float(optimizer.param_groups[0]["lr"])
             losses, correct, count = [], 0, 0
