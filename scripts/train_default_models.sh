@@ -4,7 +4,7 @@
 #   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
-# About 1 h 10 min on 2 cores (stop 37: the catenary model's four stages 46.9 min of training; stop 31's
+# About 55 min on 2 cores (stop 38: the catenary model's four stages 30.1 min of training; stop 31's
 # building rerun 20.1 min; plus simulation and evaluation). Work files go to ${WORK:-runs/default_models}.
 # `scripts/train_default_models.sh building` (or `catenary`, `catenary-intensity`) retrains only that model
 # (all three: about 2 h; the intensity model's stages took 39.7 min in stop 35).
@@ -30,26 +30,29 @@ more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
 # early at 300 points, so a mast's window is mostly one scan (stop 32: test mIoU 84.87 -> 87.99 %
 # against the 512-point, 150-frame windows shipped before); four stages, each fine-tuning (--init)
-# the best epoch of the one before:
+# the best epoch of the one before; stages 1-3 draw every window holding a class other than the two wires
+# and a fresh 20 % of the wire-only ones each epoch (--common-share 0.2):
 #   1. 20 scenes, 30 epochs, lr 3e-3, sqrt-inverse-frequency class weights
 #   2. 60 more scenes (80), 5 epochs, lr 1e-3, same weights
 #   3. the 80 scenes, 3 epochs, lr 5e-4, no class weights (stop 24: trades rare-class recall for precision)
-#   4. the 80 scenes, 6 epochs, lr 3e-4, no class weights
+#   4. the 80 scenes, 3 epochs, lr 3e-4, no class weights, every window (the wires' share restored)
 # (stop 33: twice the scenes for half the epochs, the same time: validation 89.65 -> 90.39 %, test 87.99 -> 88.44 %;
-#  stop 37: stage 4, 13.4 min more: test mIoU 88.44 -> 89.08 % on s3000-s3003, 89.31 -> 89.94 % on s3004-s3023)
+#  stop 37: stage 4, 13.4 min more: test mIoU 88.44 -> 89.08 % on s3000-s3003, 89.31 -> 89.94 % on s3004-s3023;
+#  stop 38: --common-share 0.2 in stages 1-3, stage 4 of 3 epochs: 46.9 -> 30.1 min, test 89.76 % on s3000-s3023 either way)
 if [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
 catenary_scenes "$CAT" "$WORK/sim_catenary.log"
 CAT_TRAIN=(train --data "$CAT" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
            --batch-size 16 --no-progress)
-$LI "${CAT_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --out "$WORK/robotnet-catenary-1"
+$LI "${CAT_TRAIN[@]}" --epochs 30 --lr 0.003 --class-weights sqrt-inverse-frequency --common-share 0.2 \
+    --out "$WORK/robotnet-catenary-1"
 more_catenary_scenes "$CAT" "$WORK/sim_catenary.log"
-$LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency \
+$LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequency --common-share 0.2 \
     --init "$WORK/robotnet-catenary-1/best.safetensors" --out "$WORK/robotnet-catenary-2"
-$LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0005 --class-weights none \
+$LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0005 --class-weights none --common-share 0.2 \
     --init "$WORK/robotnet-catenary-2/best.safetensors" --out "$WORK/robotnet-catenary-3"
 t0=$(date +%s)
-$LI "${CAT_TRAIN[@]}" --epochs 6 --lr 0.0003 --class-weights none \
+$LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0003 --class-weights none \
     --init "$WORK/robotnet-catenary-3/best.safetensors" --out "$WORK/robotnet-catenary"
 t1=$(date +%s)
 # --seconds: the last stage's wall time; the card lists every stage's (from their log.csv)

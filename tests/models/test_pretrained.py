@@ -144,6 +144,7 @@ def test_the_training_script_makes_each_shipped_model_as_its_contract_says(name:
     for flags, stage in zip(stages, recorded, strict=True):
         if "epochs" in stage:
             assert int(flags["epochs"]) == stage["epochs"] and float(flags["lr"]) == pytest.approx(stage["lr"])
+            assert float(flags.get("common-share", 1)) == pytest.approx(stage.get("common_share", 1.0))
 
 
 def _ship_script():
@@ -186,4 +187,7 @@ def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:
                           "common_share": 0.25, "train_scenes": 3, "seconds": None}
     lines = ship._stage_lines(stages)
     assert lines[-2].endswith("class weights none, 25 % of the common-class windows per epoch")
-    assert "common-class" not in lines[1]  # a stage that drew every window says nothing of it
+    sampled = [st.get("common_share", 1.0) < 1 for st in shipped]
+    assert any(sampled) and not all(sampled)  # the shipped recipe's stages 1-3 sample, its stage 4 does not
+    for line, share in zip(lines[1:], sampled, strict=False):  # a stage that drew every window says nothing of it
+        assert ("common-class" in line) == share
