@@ -36,18 +36,12 @@ def sample_class_counts(ds: PointDataset, num_classes: int) -> np.ndarray:
 
     Shapes: S = ``len(ds)``, K = ``num_classes``.
     """
-    counts = np.zeros((len(ds), num_classes), dtype=np.int64)
-    per_item: dict[int, np.ndarray] = {}
-    for s, (item, _) in enumerate(ds._samples):
-        row = per_item.get(item)
-        if row is None:
-            scene_i, params = ds._items[item]
-            scene = ds._scene(scene_i)
-            label = scene.label[ds._window(scene, params)[0]].astype(np.int64)
-            row = np.bincount(label[(label != IGNORE) & (label < num_classes)], minlength=num_classes)
-            per_item[item] = row
-        counts[s] = row
-    return counts
+    per_item = np.zeros((len(ds._items), num_classes), dtype=np.int64)
+    for item, (scene_i, params) in enumerate(ds._items):
+        scene = ds._scene(scene_i)
+        label = scene.label[ds._window(scene, params)[0]].astype(np.int64)
+        per_item[item] = np.bincount(label[(label != IGNORE) & (label < num_classes)], minlength=num_classes)
+    return per_item[np.array([item for item, _ in ds._samples], dtype=np.int64)].reshape(len(ds), num_classes)
 
 
 def common_samples(counts: np.ndarray, min_share: float = COMMON_CLASS_SHARE) -> tuple[np.ndarray, np.ndarray]:
