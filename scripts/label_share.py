@@ -40,8 +40,8 @@ def main() -> None:
     records: list[tuple[np.ndarray, np.ndarray]] = []
     combine = beams.combine
 
-    def recording(sensor, dist, face, normals, beam_dir, w, mesh):  # type: ignore[no-untyped-def]
-        out = combine(sensor, dist, face, normals, beam_dir, w, mesh)
+    def recording(sensor, dist, face, normals, beam_dir, w, mesh, element_gain=None):  # type: ignore[no-untyped-def]
+        out = combine(sensor, dist, face, normals, beam_dir, w, mesh, element_gain)
         share = beams.label_share(sensor, dist, face, normals, beam_dir, w, mesh)
         detected = np.isfinite(out[0])
         records.append((out[1][detected], share[detected]))

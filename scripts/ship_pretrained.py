@@ -34,7 +34,9 @@ SHIFTS = 4  # the window passes a catenary card also scores (`segment --shifts 4
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
                   eval_seconds: float, command: str, threads: int, tta: dict[str, Any] | None = None,
-                  variants: dict[str, dict[str, Any]] | None = None) -> str:
+                  variants: dict[str, dict[str, Any]] | None = None, refined: dict[str, Any] | None = None) -> str:
+    """The model card. ``refined``: a catenary model's scores with the vertical-dropper refinement
+    (``segment``'s and ``evaluate``'s default for it); ``test`` and ``tta`` are then the model alone."""
     cfg = contract.get("config") or {}
     data = contract.get("data") or {}
     scenes = data.get("scenes") or {}
@@ -71,9 +73,16 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
         *_stage_lines(contract.get("stages") or []),
         f"- Reproduce: `{command}`.",
         "", "## Held-out test metrics (every point of every test scene scored)", "",
-        report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), "",
     ]
-    sections = {"With test-time mirroring (`segment --tta`, `evaluate --tta`; twice the model time)": tta}
+    if refined is not None:
+        lines += [
+            f"`segment` and `evaluate` label with the vertical-dropper refinement by default (no model time): mIoU "
+            f"{100 * refined['miou']:.2f} %, mean precision {100 * refined['mean_precision']:.2f} % (below). The "
+            "table is the model alone (`--no-refine`).", "",
+        ]
+    lines += [report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), ""]
+    flags = "`--tta --no-refine`" if refined is not None else "`segment --tta`, `evaluate --tta`"
+    sections = {f"With test-time mirroring ({flags}; twice the model time)": tta}
     sections.update(variants or {})
     for title, rep in sections.items():
         if rep is None:
@@ -178,10 +187,11 @@ def main() -> None:
         more["test_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema)
         more["test_tta_refine_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema,
                                                          mirror=mirror, refine=refine)
-        variants = {"With the vertical-dropper refinement (`segment --refine`, `evaluate --refine`)": more["test_refine"],
-                    "With both (`--tta --refine`)": more["test_tta_refine"],
-                    f"With {SHIFTS} window passes (`--shifts {SHIFTS}`; {SHIFTS} times the model time)": more["test_shifts4"],
-                    f"With all three (`--tta --refine --shifts {SHIFTS}`; {2 * SHIFTS} times the model time)":
+        variants = {"With the vertical-dropper refinement (the default of `segment` and `evaluate`)": more["test_refine"],
+                    "With both (`--tta`)": more["test_tta_refine"],
+                    f"With {SHIFTS} window passes, model alone (`--shifts {SHIFTS} --no-refine`; {SHIFTS} times the "
+                    "model time)": more["test_shifts4"],
+                    f"With all three (`--tta --shifts {SHIFTS}`; {2 * SHIFTS} times the model time)":
                         more["test_tta_refine_shifts4"]}
     contract = dict(ckpt.contract)
     norm = dict(contract["normalization"])
@@ -201,7 +211,7 @@ def main() -> None:
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
     out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
     card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds,
-                         args.command, args.threads, tta, variants)
+                         args.command, args.threads, tta, variants, more.get("test_refine"))
     tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
     tmp.write_text(card, encoding="utf-8")
     tmp.replace(PRETRAINED_DIR / f"{args.name}.md")

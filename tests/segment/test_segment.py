@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -337,24 +338,32 @@ def test_tta_adds_the_evidence_of_the_mirrored_survey(tmp_path, survey, seg):
     assert np.array_equal(io.read(tmp_path / "t.las").fields["label"], both.labels)
 
 
-def test_refine_turns_the_messenger_right_above_a_dropper_into_dropper(tmp_path, survey, seg):
+def test_refine_turns_the_messenger_right_above_a_dropper_into_dropper_by_default_for_catenary_models(
+        tmp_path, survey, seg):
+    from lidarinspect.core.schema import get_schema
     from lidarinspect.models.refine import vertical_droppers
 
     path, cloud = survey
-    ref = Segmenter(model="robotnet-catenary", batch_size=32, refine=True)
-    plain, refined = seg.predict(cloud), ref.predict(cloud)
+    off = Segmenter(model="robotnet-catenary", batch_size=32, refine=False)
+    on = Segmenter(model="robotnet-catenary", batch_size=32, refine=True)
+    plain, refined = off.predict(cloud), on.predict(cloud)
     schema = seg.schema_for(cloud)
     drop, mess = schema.id_of("dropper"), schema.id_of("catenary wire")
     changed = plain.labels != refined.labels
     assert changed.any() and set(plain.labels[changed]) == {mess} and set(refined.labels[changed]) == {drop}
     assert np.array_equal(refined.labels, vertical_droppers(cloud.xyz, cloud.fields["frame"], plain.labels, schema))
+    assert np.array_equal(seg.predict(cloud).labels, refined.labels)  # the default (None) refines a catenary model
     truth = cloud.fields["label"]
     assert ((refined.labels == drop) & (truth == drop)).sum() > ((plain.labels == drop) & (truth == drop)).sum()
-    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "r.las"), "--no-progress", "--refine"],
-                                env={"COLUMNS": "200"})
-    assert result.exit_code == 0, result.output
-    assert np.array_equal(io.read(tmp_path / "r.las").fields["label"], refined.labels)
-    assert json.loads((tmp_path / "r.las.json").read_text())["refine"] is True
+    for flags, want, said in (([], refined, True), (["--no-refine"], plain, False), (["--refine"], refined, True)):
+        out = tmp_path / f"r{len(flags)}{said}.las"
+        result = CliRunner().invoke(app, ["segment", str(path), "-o", str(out), "--no-progress", *flags],
+                                    env={"COLUMNS": "200"})
+        assert result.exit_code == 0, result.output
+        assert np.array_equal(io.read(out).fields["label"], want.labels), flags
+        assert json.loads(Path(f"{out}.json").read_text())["refine"] is said
+    building = Segmenter(model="robotnet-building")
+    assert building.refine is None and not building.refines(get_schema("s3dis"))  # the default skips other models
     with pytest.raises(ParameterError, match="needs a catenary model"):
         Segmenter(model="robotnet-building", refine=True).load()
 

@@ -304,7 +304,7 @@ def test_evaluate_command_writes_every_output(tmp_path):
     app.command()(evaluate)
     out = tmp_path / "eval"
     res = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(out), "--batch-size", "4",
-                                   "--device", "cpu"])
+                                   "--device", "cpu"], env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in out.iterdir()) == ["confusion.png", "report.csv", "report.json", "report.md"]
     rep = json.loads((out / "report.json").read_text())
@@ -316,12 +316,14 @@ def test_evaluate_command_writes_every_output(tmp_path):
     assert tta.exit_code == 0, tta.output
     rep_tta = json.loads((tmp_path / "tta" / "report.json").read_text())
     assert rep_tta["tta"] is True and rep_tta["predictions"] == rep["predictions"] and "mirrored" in tta.output
-    ref = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "ref"), "--batch-size", "4",
-                                   "--device", "cpu", "--refine"], env={"COLUMNS": "200"})
-    assert ref.exit_code == 0, ref.output
-    rep_ref = json.loads((tmp_path / "ref" / "report.json").read_text())
-    assert rep["refine"] is False and rep_ref["refine"] is True and "refined (--refine)" in ref.output
-    assert rep_ref["predictions"] == rep["predictions"] and rep_ref["points"] == rep["points"]
+    off = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "off"), "--batch-size", "4",
+                                   "--device", "cpu", "--no-refine"], env={"COLUMNS": "200"})
+    assert off.exit_code == 0, off.output
+    rep_off = json.loads((tmp_path / "off" / "report.json").read_text())
+    # a catenary model is scored as `segment` labels by default: with the vertical-dropper refinement
+    assert rep["refine"] is True and rep_off["refine"] is False
+    assert "dropper refinement" in res.output and "dropper refinement" not in off.output
+    assert rep_off["predictions"] == rep["predictions"] and rep_off["points"] == rep["points"]
     two = CliRunner().invoke(app, [str(ckpt), str(data), "--out", str(tmp_path / "two"), "--batch-size", "4",
                                    "--device", "cpu", "--shifts", "2"], env={"COLUMNS": "200"})
     assert two.exit_code == 0, two.output

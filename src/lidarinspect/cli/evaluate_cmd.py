@@ -104,9 +104,11 @@ def evaluate(
     num_workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 0,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation as `segment --tta`: each sample "
                                       "also mirrored across x, the evidence summed.")] = False,
-    refine: Annotated[bool, typer.Option("--refine", help="Score the labels `segment --refine` gives: messenger "
-                                         "points right above a dropper point of their scan frame become dropper "
-                                         "(catenary models).")] = False,
+    refine: Annotated[bool | None, typer.Option("--refine/--no-refine", help="Score the labels `segment` gives "
+                                                "with its vertical-dropper refinement (messenger points right above "
+                                                "a dropper point of their scan frame become dropper): on by default "
+                                                "for catenary models, as in `segment`; --no-refine scores the model "
+                                                "alone.", show_default=False)] = None,
     shifts: Annotated[int, typer.Option(help="Score the labels `segment --shifts N` gives: N passes of frame windows, "
                                         "each 1/N of a window further along, the evidence summed (catenary models).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
@@ -133,6 +135,7 @@ def evaluate(
     elif device == "cuda" and not torch.cuda.is_available():
         raise ParameterError("--device cuda: no CUDA device is available; use --device cpu")
     from ..core.schema import get_schema
+    from ..models.refine import refinable
     from ..train.evaluate import dropper_refiner, evaluate_model
     from ..train.plots import plot_confusion
     from ..train.report import report_markdown, write_report
@@ -144,6 +147,7 @@ def evaluate(
         raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
     spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
+    refine = refinable(schema) if refine is None else refine
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None, knn=knn,
                             refine=dropper_refiner(dataset, schema, spacing) if refine else None)
@@ -155,7 +159,7 @@ def evaluate(
     report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "shifts": shifts, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
               "label_rule": ", ".join(sorted(rules)) or None, **report}
-    title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + refined (--refine)' if refine else ''}"
+    title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + dropper refinement' if refine else ''}"
              f"{f' + {shifts} window passes (--shifts)' if shifts > 1 else ''} on {data} ({split})")
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")

@@ -72,9 +72,12 @@ def segment(
     emit_every: Annotated[int, typer.Option(help="Streaming: label every this many frames (latency vs CPU).")] = 2,
     tta: Annotated[bool, typer.Option("--tta", help="Test-time augmentation: also label every sample mirrored "
                                       "across x and sum the evidence (catenary: +0.1 to +1.4 mIoU points on the surveys measured; building: -1.6, so not for buildings; twice the time).")] = False,
-    refine: Annotated[bool, typer.Option("--refine", help="Catenary models: messenger points right above a "
-                                         "dropper point of their scan frame become dropper (droppers hang vertically; "
-                                         "held-out test scenes: dropper IoU 69.53 -> 76.44 %, mIoU 89.76 -> 90.64 %).")] = False,
+    refine: Annotated[bool | None, typer.Option("--refine/--no-refine", help="Catenary models (on by default for "
+                                                "them): messenger points right above a dropper point of their scan "
+                                                "frame become dropper (droppers hang vertically; no model time; "
+                                                "held-out test scenes: dropper IoU 66.67 -> 74.31 %, mIoU 89.76 -> "
+                                                "90.73 %). --refine refuses a model without those classes.",
+                                                show_default=False)] = None,
     shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
                                         "each cut 1/N of a window further along, and sum the evidence (N times the "
                                         "time; held-out test scenes: mIoU 89.76 -> 90.64 % with 4).")] = 1,
@@ -223,7 +226,7 @@ def _run(inputs: list[Path], out: Path | None, seg: Any, scene: str | None, form
 
 def _stream(source: str, out: Path | None, model: str, backend: str, batch_size: int, seed: int,
             threads: int | None, realtime: bool, speed: float, emit_every: int, tta: bool = False,
-            knn: str = "grid", kernels: str = "fused", refine: bool = False) -> None:
+            knn: str = "grid", kernels: str = "fused", refine: bool | None = None) -> None:
     import json
 
     from rich.console import Console

@@ -23,7 +23,7 @@ import numpy as np
 from ..core.errors import ParameterError
 from ..core.schema import ClassSchema
 
-__all__ = ["vertical_droppers", "check_refinable", "DROPPER", "MESSENGER", "LATERAL_M", "RISE_M"]
+__all__ = ["vertical_droppers", "check_refinable", "refinable", "DROPPER", "MESSENGER", "LATERAL_M", "RISE_M"]
 
 #: the classes the rule reads and writes, by name
 DROPPER, MESSENGER = "dropper", "catenary wire"
@@ -31,6 +31,11 @@ DROPPER, MESSENGER = "dropper", "catenary wire"
 LATERAL_M = 0.05
 #: the shortest dropper is 0.3 m (EN 50119 practice); half of it keeps the bottom clamp's own points out
 RISE_M = 0.15
+
+
+def refinable(schema: ClassSchema) -> bool:
+    """Whether ``schema`` has the two classes the rule reads and writes (a catenary schema)."""
+    return all(n in schema.names for n in (DROPPER, MESSENGER))
 
 
 def check_refinable(schema: ClassSchema) -> tuple[int, int]:

@@ -23,7 +23,7 @@ from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..deploy import ALIASES, BACKENDS, KERNELS, KNN_BACKENDS, KNN_SEARCHES, make_backend
 from ..models.pretrained import default_pretrained, resolve_checkpoint
-from ..models.refine import check_refinable, vertical_droppers
+from ..models.refine import check_refinable, refinable, vertical_droppers
 from ..preprocess.features import mirror_x, model_features
 from ..preprocess.tiling import MAX_SHIFTS
 from ._plan import SamplingPlan, check_frame_stride, check_intensity_scale
@@ -94,10 +94,12 @@ class Segmenter:
             Block (building) models are not affected.
         refine: relabel as dropper the points labelled messenger that lie in the same scan frame
             right above a point labelled dropper (droppers hang vertically; the top clamp sits within
-            the range noise of its messenger: :mod:`lidarinspect.models.refine`). On the held-out
-            catenary test scenes the shipped model's dropper IoU rose from 64.51 to 72.37 % and its
-            mIoU from 88.43 to 89.43 %. Catenary models only (a model without 'dropper' and
-            'catenary wire' classes is refused).
+            the range noise of its messenger: :mod:`lidarinspect.models.refine`). ``None`` (the
+            default): on for a model whose schema has 'dropper' and 'catenary wire' classes (the
+            catenary models), off for others; ``True`` refuses a model without them; ``False`` turns
+            it off. It costs no model time; on the 24 held-out catenary test scenes the shipped
+            model's dropper IoU rose from 66.67 to 74.31 % and its mIoU from 89.76 to 90.73 %, no
+            class lower (stop 33's weights: 64.51 -> 72.37 %, 88.43 -> 89.43 %).
         shifts: frame-window (catenary) models: label every point from this many passes of
             windows, their aligned blocks a window width / ``shifts`` frames apart, and sum the
             evidence, so a point near one pass's window edge is labelled from the middle of
@@ -128,7 +130,7 @@ class Segmenter:
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
                  frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused",
-                 refine: bool = False, shifts: int = 1) -> None:
+                 refine: bool | None = None, shifts: int = 1) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -144,7 +146,7 @@ class Segmenter:
             raise ParameterError(f"frame_spacing must be > 0 m, got {frame_spacing}")
         self.model_spec, self.scene, self.backend_name = str(model), scene, backend
         self.batch_size, self.seed, self.threads, self.frame_spacing = int(batch_size), int(seed), threads, frame_spacing
-        self.tta, self.refine = bool(tta), bool(refine)
+        self.tta, self.refine = bool(tta), None if refine is None else bool(refine)
         if block_stride is not None and block_stride != "auto" and not (
                 isinstance(block_stride, int | float) and block_stride > 0):
             raise ParameterError(f"block_stride must be 'auto', None or a length > 0 m, got {block_stride!r}")
@@ -181,6 +183,10 @@ class Segmenter:
             backend.warmup((views * self.batch_size, plan.points, channels))  # a compiled backend compiles here
             self._loaded[spec] = (ckpt, backend, plan)
         return self._loaded[spec]
+
+    def refines(self, schema: ClassSchema) -> bool:
+        """Whether labels of a model with ``schema`` get the vertical-dropper refinement."""
+        return refinable(schema) if self.refine is None else self.refine
 
     def schema_for(self, cloud: PointCloud) -> ClassSchema:
         return self.load(self.scene or guess_scene(cloud))[0].schema
@@ -262,7 +268,7 @@ class Segmenter:
             flush()
         ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
         best = np.argmax(logp, axis=1)
-        if self.refine:
+        if self.refines(ckpt.schema):
             best = vertical_droppers(cloud.xyz, self._frames(cloud), best, ckpt.schema)
         labels = np.where(votes > 0, ids[best], IGNORE).astype(np.uint8)
         return Prediction(labels, logp, votes, count, t)

@@ -272,7 +272,7 @@ def segment_file(src: str | os.PathLike, out: str | os.PathLike | None = None, *
                   "features": list(plan.features), "points_per_sample": plan.points,
                   **({"frame_stride": plan.frame_stride} if plan.kind == "windows" else {})},
         "backend": backend.name, "engine": getattr(engine, "name", "local"), "samples": samples,
-        "tta": seg.tta, "refine": seg.refine, "shifts": seg.shifts,
+        "tta": seg.tta, "refine": seg.refines(ckpt.schema), "shifts": seg.shifts,
         **({"frame_spacing_m": round(spacing, 5)} if spacing is not None else {}),
         **summary_of(labels, ckpt.schema, truth),
         "seconds": {"label": round(t1 - t0, 3), "write": round(t2 - t1, 3), "total": round(t2 - t0, 3),
