@@ -185,12 +185,16 @@ def main() -> None:
                                                  mirror=mirror, refine=refine)
         shifted = dataset_from_contract(args.data, "test", ckpt.contract, shifts=SHIFTS)
         more["test_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema)
+        more["test_shifts4_refine"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema,
+                                                     refine=refine)
         more["test_tta_refine_shifts4"] = evaluate_model(model, shifted, args.batch_size, "cpu", schema=ckpt.schema,
                                                          mirror=mirror, refine=refine)
         variants = {"With the vertical-dropper refinement (the default of `segment` and `evaluate`)": more["test_refine"],
                     "With both (`--tta`)": more["test_tta_refine"],
                     f"With {SHIFTS} window passes, model alone (`--shifts {SHIFTS} --no-refine`; {SHIFTS} times the "
                     "model time)": more["test_shifts4"],
+                    f"With {SHIFTS} window passes (`--shifts {SHIFTS}`; {SHIFTS} times the model time)":
+                        more["test_shifts4_refine"],
                     f"With all three (`--tta --shifts {SHIFTS}`; {2 * SHIFTS} times the model time)":
                         more["test_tta_refine_shifts4"]}
     contract = dict(ckpt.contract)

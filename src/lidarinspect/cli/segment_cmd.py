@@ -80,7 +80,7 @@ def segment(
                                                 show_default=False)] = None,
     shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
                                         "each cut 1/N of a window further along, and sum the evidence (N times the "
-                                        "time; held-out test scenes: mIoU 89.76 -> 90.64 % with 4).")] = 1,
+                                        "time; held-out test scenes, with the default dropper refinement: mIoU 90.73 -> 91.67 % with 4).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "

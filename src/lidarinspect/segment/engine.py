@@ -104,8 +104,8 @@ class Segmenter:
             windows, their aligned blocks a window width / ``shifts`` frames apart, and sum the
             evidence, so a point near one pass's window edge is labelled from the middle of
             another's (``shifts`` × the model time). On the held-out catenary test scenes
-            ``evaluate --knn model`` printed the shipped model's mIoU 89.76 % (1) and 90.64 % (4);
-            with ``tta`` and ``refine`` 91.29 % and 91.98 % (4) (24 test scenes). A shifted pass keeps only its blocks
+            ``evaluate --knn model`` printed the shipped model's mIoU 89.76 % (1) and 90.64 % (4) without ``refine``;
+            with ``refine`` 90.73 % and 91.67 % (4), with ``tta`` and ``refine`` 91.12 % and 91.88 % (4) (24 test scenes). A shifted pass keeps only its blocks
             inside a run of ``SHIFT_RUN_WINDOWS`` (16) window widths (tiles hold whole runs; a block cut at a run's end would be a
             part window, which scored below none), so the labels still do not depend on chunks, tiles
             or engine. Block (building) models refuse more than 1: their blocks overlap already
