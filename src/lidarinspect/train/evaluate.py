@@ -137,7 +137,7 @@ def evaluate_model(
             order of points at equal distances; RobotNet on the building test scenes: 1.8× less
             model time, 99.985 % of the labels the same).
         refine: called with each scene's fused prediction before it is scored; what it returns
-            is scored instead (:func:`dropper_refiner`: ``segment --refine``'s rule).
+            is scored instead (:func:`dropper_refiner`: the rule ``segment`` applies to catenary models by default).
 
     Returns:
         the report dict of :func:`evaluate_predictions` plus ``points_scored`` (distinct
@@ -241,7 +241,7 @@ def evaluate_model(
 
 
 def dropper_refiner(dataset: Any, schema: ClassSchema, frame_spacing: float = 0.04) -> SceneRefiner:
-    """``segment --refine``'s rule (:func:`lidarinspect.models.refine.vertical_droppers`) for the
+    """The rule ``segment`` applies to catenary models by default (:func:`lidarinspect.models.refine.vertical_droppers`) for the
     scenes of ``dataset`` (its ``source`` and ``entries``); frames from each cloud's 'frame' field,
     else from z in steps of ``frame_spacing`` metres. Refuses a schema without the rule's classes."""
     from ..models.refine import check_refinable, vertical_droppers
