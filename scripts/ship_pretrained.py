@@ -25,7 +25,7 @@ from lidarinspect.data import field_percentile
 from lidarinspect.models import load_checkpoint, save_checkpoint
 from lidarinspect.models.complexity import count_parameters
 from lidarinspect.models.pretrained import PRETRAINED_DIR, pretrained_info
-from lidarinspect.models.refine import DROPPER, MESSENGER
+from lidarinspect.models.refine import refinable
 from lidarinspect.train.evaluate import dropper_refiner, evaluate_model
 from lidarinspect.train.report import report_markdown
 
@@ -178,7 +178,7 @@ def main() -> None:
     mirror = tuple(ckpt.contract["features"])
     tta = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, mirror=mirror)
     variants, more = {}, {}
-    if all(n in ckpt.schema.names for n in (DROPPER, MESSENGER)):  # a catenary model: segment --refine's rule too
+    if refinable(ckpt.schema):  # a catenary model: scored with segment's dropper refinement too
         refine = dropper_refiner(dataset, ckpt.schema, float(ckpt.contract["normalization"].get("frame_spacing_m", 0.04)))
         more["test_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema, refine=refine)
         more["test_tta_refine"] = evaluate_model(model, dataset, args.batch_size, "cpu", schema=ckpt.schema,
