@@ -4,12 +4,15 @@
 #   robotnet-building  (S3DIS's 13 classes on simulated construction scans; seed 001)
 # Each: simulate the data (train / val / test seeds that never overlap), train on 2 CPU threads,
 # evaluate on the held-out test scenes, write NAME.safetensors + NAME.md (model card).
-# About 55 min on 2 cores (stop 38: the catenary model's four stages 30.1 min of training; stop 31's
-# building rerun 20.1 min; plus simulation and evaluation). Work files go to ${WORK:-runs/default_models}.
-# `scripts/train_default_models.sh building` (or `catenary`, `catenary-intensity`) retrains only that model
-# (all three: about 2 h; the intensity model's stages took 39.7 min in stop 35).
+# With no argument: the two the package needs, robotnet-catenary and robotnet-building (stop 40, run end
+# to end on 2 cores: see the README for its time). Work files go to ${WORK:-runs/default_models}.
+# `scripts/train_default_models.sh catenary` (or `building`, `catenary-intensity`) retrains only that
+# model; `all` also retrains the optional robotnet-catenary-intensity (its stages took 39.7 min in stop 35).
 set -euo pipefail
-ONLY=${1:-all}
+case "${1:-default}" in default | all | catenary | catenary-intensity | building) ;;
+    *) echo "usage: $0 [catenary | building | catenary-intensity | all]  (no argument: catenary and building)" >&2; exit 2 ;;
+esac
+ONLY=${1:-default}
 cd "$(dirname "$0")/.."
 LI=.venv/bin/lidarinspect
 PY=.venv/bin/python
@@ -39,7 +42,7 @@ more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 
 # (stop 33: twice the scenes for half the epochs, the same time: validation 89.65 -> 90.39 %, test 87.99 -> 88.44 %;
 #  stop 37: stage 4, 13.4 min more: test mIoU 88.44 -> 89.08 % on s3000-s3003, 89.31 -> 89.94 % on s3004-s3023;
 #  stop 38: --common-share 0.2 in stages 1-3, stage 4 of 3 epochs: 46.9 -> 30.1 min, test 89.76 % on s3000-s3023 either way)
-if [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
+if [ "$ONLY" = default ] || [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
 catenary_scenes "$CAT" "$WORK/sim_catenary.log"
 CAT_TRAIN=(train --data "$CAT" --model robotnet --points 300 --frames-per-window 60 --adaptive-windows
@@ -85,7 +88,7 @@ fi
 # -- robotnet-building: 20 buildings x 3 rooms train, 2 val, 2 test ------------------------------
 # tilted 20° (sees the ceiling) and level VLP-16 mounts, finished and under construction (the
 # progress use case: walls rising, no openings or furniture yet); test = the earlier card's scenes
-if [ "$ONLY" = all ] || [ "$ONLY" = building ]; then
+if [ "$ONLY" = default ] || [ "$ONLY" = all ] || [ "$ONLY" = building ]; then
 BLD="$WORK/building"
 SIM_B=(simulate building --rooms 3)
 $LI "${SIM_B[@]}" --tilt 20 --seed 500 --scenes 8 --stage 1 --split train -o "$BLD" > "$WORK/sim_building.log"
