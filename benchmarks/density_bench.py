@@ -10,7 +10,7 @@ the frames into m interleaved sub-surveys, each with m times the frame spacing, 
 on its own. For each speed this simulates one held-out survey (seed never trained on; the same
 catenary at every speed), labels it at each stride, and prints mIoU, the dropper IoU (the
 thinnest class, seen in the fewest frames) and the wall time of the labelling, all in this one
-process.
+process. The labels are ``segment``'s defaults otherwise, the dropper refinement included.
 """
 
 from __future__ import annotations
@@ -43,7 +43,10 @@ def main() -> None:
 
     strides = [int(s) for s in args.strides.split(",")]
     segs = {m: Segmenter(scene="catenary", frame_stride=m) for m in strides}
-    print(f"robotnet-catenary, {args.km:g} km survey, seed {args.seed}; mIoU % / dropper IoU % / seconds per stride")
+    first = segs[strides[0]]
+    refine = "on" if first.refines(first.load("catenary")[0].schema) else "off"
+    print(f"robotnet-catenary, {args.km:g} km survey, seed {args.seed}, dropper refinement {refine}; "
+          "mIoU % / dropper IoU % / seconds per stride")
     for speed in (float(s) for s in args.speeds.split(",")):
         folder = args.work / f"v{speed:g}"
         path = folder / f"catenary-s{args.seed}.las"
