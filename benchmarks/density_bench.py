@@ -1,6 +1,6 @@
 """Labelling accuracy against the robot's speed (frame spacing), with and without frame interleaving.
 
-    python benchmarks/density_bench.py [--km 2] [--speeds 1.0,0.7,0.5,0.4] [--strides 1,2,3] [--seed 9300]
+    python benchmarks/density_bench.py [--km 2] [--speeds 1.0,0.7,0.5,0.4] [--strides 1,2,3,auto] [--seed 9300]
         [--work runs/density_bench]
 
 The shipped ``robotnet-catenary`` was trained on surveys at 1 m/s (25 Hz: a frame every 4 cm). A
@@ -32,7 +32,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--km", type=float, default=2.0)
     p.add_argument("--speeds", default="1.0,0.7,0.5,0.4")
-    p.add_argument("--strides", default="1,2,3")
+    p.add_argument("--strides", default="1,2,3,auto", help="comma-separated strides; auto: segment's default")
     p.add_argument("--seed", type=int, default=9300)
     p.add_argument("--work", type=Path, default=Path("runs/density_bench"))
     args = p.parse_args()
@@ -41,7 +41,7 @@ def main() -> None:
     from lidarinspect.cli import main as cli
     from lidarinspect.segment import Segmenter
 
-    strides = [int(s) for s in args.strides.split(",")]
+    strides = [s if s == "auto" else int(s) for s in args.strides.split(",")]
     segs = {m: Segmenter(scene="catenary", frame_stride=m) for m in strides}
     first = segs[strides[0]]
     refine = "on" if first.refines(first.load("catenary")[0].schema) else "off"

@@ -137,7 +137,8 @@ def test_the_command_hints_at_the_frame_stride_for_a_slow_survey(tmp_path, slow_
 def test_the_auto_rule_follows_the_measured_best_strides():
     trained = 0.04  # robotnet-catenary: 1 m/s at 25 Hz
     picks = {v: auto_frame_stride(0.04 * v, trained) for v in (1.0, 0.7, 0.5, 0.4, 0.3, 0.25, 0.05)}
-    assert picks == {1.0: 1, 0.7: 1, 0.5: 1, 0.4: 2, 0.3: 3, 0.25: 3, 0.05: 4}  # density_bench.py's best; at most 4
+    assert picks == {1.0: 1, 0.7: 1, 0.5: 2, 0.4: 2, 0.3: 3, 0.25: 4, 0.05: 4}  # density_bench.py's best; at most 4
+    assert auto_frame_stride(0.0201, trained) == 2 and auto_frame_stride(0.0215, trained) == 1  # the 5 % slack
     assert auto_frame_stride(None, trained) == auto_frame_stride(0.01, None) == 1
 
 

@@ -139,19 +139,21 @@ def segment(
 
 #: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz), and the spacing
 #: below which benchmarks/density_bench.py measured a frame stride > 1 labelling better
-TRAINED_SPACING, SLOW_SPACING = 0.04, 0.018
+TRAINED_SPACING = 0.04
 
 
 def _slow_survey_hint(summary: dict[str, Any], frame_stride: int) -> str | None:
     """A hint to use --frame-stride when the shipped catenary model labels a much denser survey."""
     spacing = summary.get("frame_spacing_m")
-    if frame_stride != 1 or spacing is None or not 0 < spacing < SLOW_SPACING:
+    if frame_stride != 1 or spacing is None or not spacing > 0:
         return None
     if Path(summary["model"]["checkpoint"]).stem != "robotnet-catenary":
         return None
     from ..preprocess.tiling import auto_frame_stride
 
-    stride = max(2, auto_frame_stride(spacing, TRAINED_SPACING))
+    stride = auto_frame_stride(spacing, TRAINED_SPACING)
+    if stride < 2:
+        return None
     return (f"note: this survey's frames are {100 * spacing:.1f} cm apart; robotnet-catenary learnt "
             f"{100 * TRAINED_SPACING:.0f} cm (1 m/s at 25 Hz): --frame-stride {stride} labels such surveys better "
             "(benchmarks/density_bench.py)")

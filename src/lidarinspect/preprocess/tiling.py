@@ -19,6 +19,10 @@ __all__ = ["adaptive_windows", "window_starts", "block_edges", "cover_chunk", "f
 
 #: the largest frame stride ``auto_frame_stride`` picks
 MAX_FRAME_STRIDE = 4
+#: ``auto`` keeps each sub-survey's frames at most this × the model's training spacing apart (the
+#: 5 % absorbs the spread of a measured median spacing: a 0.5 m/s survey's 2 cm frames, dealt in two,
+#: are the 4 cm a 1 m/s model learnt)
+AUTO_SPACING_SLACK = 1.05
 
 #: the most window passes ``shift_offsets`` gives (``segment --shifts``)
 MAX_SHIFTS = 8
@@ -42,12 +46,13 @@ def frame_spacing(frames: np.ndarray, travel: np.ndarray) -> float | None:
 def auto_frame_stride(spacing: float | None, trained: float | None) -> int:
     """The frame stride that suits a survey whose frames are ``spacing`` m apart, for a model
     trained on frames ``trained`` m apart: the largest m (at most :data:`MAX_FRAME_STRIDE`) whose
-    sub-surveys have frames at most 0.9 × ``trained`` apart, else 1 (the rule
-    ``benchmarks/density_bench.py`` measured for robotnet-catenary: 4 cm learnt; 1 from 2 cm up,
-    2 at 1.6 cm, 3 at 1.0–1.2 cm). 1 when either spacing is unknown."""
+    sub-surveys have frames at most :data:`AUTO_SPACING_SLACK` × ``trained`` apart, else 1 (the rule
+    ``benchmarks/density_bench.py`` measured for robotnet-catenary, 4 cm learnt, on two surveys in
+    stop 40: 1 at 2.8 cm and up, 2 at 1.6–2.0 cm, 3 at 1.2 cm, 4 at 1.0 cm). 1 when either spacing
+    is unknown."""
     if not spacing or not trained or spacing <= 0 or trained <= 0:
         return 1
-    return int(min(MAX_FRAME_STRIDE, max(1, math.floor(0.9 * trained / spacing + 1e-6))))
+    return int(min(MAX_FRAME_STRIDE, max(1, math.floor(AUTO_SPACING_SLACK * trained / spacing + 1e-6))))
 
 
 def adaptive_windows(frames: np.ndarray, width: int, budget: int) -> list[tuple[int, int]]:

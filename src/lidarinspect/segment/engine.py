@@ -85,10 +85,10 @@ class Segmenter:
             sub-surveys (frame f to f mod m) and label each on its own, for a survey recorded slower
             than the model's training data, so that each sub-survey has about the frame spacing the
             model was trained on (the shipped ``robotnet-catenary``: 4 cm, 1 m/s at 25 Hz; 2 lifted mIoU
-            from 81.85 to 85.16 % on a 0.4 m/s survey, but lowered it at 0.5 m/s and above: see
-            ``benchmarks/density_bench.py``). 1: all frames together. ``'auto'`` (the default): the
-            stride that rule measured (each sub-survey's frames at most 0.9 × the model's training
-            spacing apart), decided for each aligned run of 4 windows from its own frames, so it
+            from 86.11 to 91.91 % on a 0.5 m/s survey and from 84.70 to 91.06 % at 0.4 m/s, but lowered
+            it at 1 m/s: see ``benchmarks/density_bench.py``). 1: all frames together. ``'auto'`` (the
+            default): the stride that rule measured (each sub-survey's frames at most 1.05 × the model's
+            training spacing apart, ``preprocess.tiling.auto_frame_stride``), decided for each aligned run of 4 windows from its own frames, so it
             follows a robot that changes speed and no chunk or tile boundary changes it; 1 for a
             model whose contract does not record its ``frame_spacing_m``, and in streaming.
             Block (building) models are not affected.
