@@ -137,8 +137,8 @@ def segment(
             tiles.close()
 
 
-#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz), and the spacing
-#: below which benchmarks/density_bench.py measured a frame stride > 1 labelling better
+#: frame spacing (m) the shipped robotnet-catenary was trained on (1 m/s at 25 Hz); a survey gets the
+#: hint where ``auto_frame_stride`` (benchmarks/density_bench.py's rule) picks a stride > 1
 TRAINED_SPACING = 0.04
 
 
