@@ -90,7 +90,7 @@ fi
 # progress use case: walls rising, no openings or furniture yet); test s700-s707 (s700, s701: the
 # earlier cards' two). Stop 41: 20 buildings for 20 epochs (the weights shipped until stop 40) scored
 # 76.13 % on the eight test buildings (80.59 % on the first two), 30 epochs 78.39 %; twice the
-# buildings for 15 epochs 82.27 % (validation 72.00 % against 64.03 %) in less time (the card)
+# buildings for 15 epochs 82.27 % (validation 72.00 % against 64.03 %; the card)
 if [ "$ONLY" = default ] || [ "$ONLY" = all ] || [ "$ONLY" = building ]; then
 BLD="$WORK/building"
 SIM_B=(simulate building --rooms 3)
