@@ -85,12 +85,13 @@ $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary-intensity/best.safetenso
     --command "scripts/train_default_models.sh catenary-intensity"
 fi
 
-# -- robotnet-building: 40 buildings x 3 rooms train, 2 val, 8 test ------------------------------
+# -- robotnet-building: 60 buildings x 3 rooms train, 2 val, 8 test ------------------------------
 # tilted 20° (sees the ceiling) and level VLP-16 mounts, finished and under construction (the
 # progress use case: walls rising, no openings or furniture yet); test s700-s707 (s700, s701: the
 # earlier cards' two). Stop 41: 20 buildings for 20 epochs (the weights shipped until stop 40) scored
 # 76.13 % on the eight test buildings (80.59 % on the first two), 30 epochs 78.39 %; twice the
-# buildings for 15 epochs 82.27 % (validation 72.00 % against 64.03 %; the card)
+# buildings for 15 epochs 82.27 % (validation 72.00 % against 64.03 %); stop 42: 40 buildings again
+# 82.90 % and 83.09 % (--seed 1), three times the buildings (60) for 15 epochs 87.18 % (the card)
 if [ "$ONLY" = default ] || [ "$ONLY" = all ] || [ "$ONLY" = building ]; then
 BLD="$WORK/building"
 SIM_B=(simulate building --rooms 3)
@@ -104,6 +105,11 @@ $LI "${SIM_B[@]}" --tilt 20 --seed 820 --scenes 4 --stage 0.6 --split train -o "
 $LI "${SIM_B[@]}" --tilt 0 --seed 840 --scenes 3 --stage 1 --split train -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --tilt 0 --seed 850 --scenes 3 --stage 0.45 --split train -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --tilt 0 --seed 860 --scenes 2 --stage 0.75 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 20 --seed 900 --scenes 8 --stage 1 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 20 --seed 920 --scenes 4 --stage 0.6 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 940 --scenes 3 --stage 1 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 950 --scenes 3 --stage 0.45 --split train -o "$BLD" >> "$WORK/sim_building.log"
+$LI "${SIM_B[@]}" --tilt 0 --seed 960 --scenes 2 --stage 0.75 --split train -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --tilt 20 --seed 600 --scenes 1 --stage 1 --split val -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --tilt 0 --seed 610 --scenes 1 --stage 0.6 --split val -o "$BLD" >> "$WORK/sim_building.log"
 $LI "${SIM_B[@]}" --tilt 20 --seed 700 --scenes 8 --stage 1 --split test -o "$BLD" >> "$WORK/sim_building.log"
