@@ -21,6 +21,7 @@ export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 mkdir -p "$WORK"
 
 # the catenary models' scenes (FOLDER LOG): 20 x 0.5 km train (stage 1), 2 val, 24 test; then 60 more train
+# (stages 2-3: 80); robotnet-catenary's stage 4 adds 60 more again (140)
 catenary_scenes() {
     $LI simulate catenary --km 0.5 --seed 1000 --scenes 12 --split train -o "$1" "${@:3}" > "$2"
     $LI simulate catenary --km 0.5 --seed 1012 --scenes 8 --split train -o "$1" "${@:3}" >> "$2"
@@ -28,8 +29,9 @@ catenary_scenes() {
     $LI simulate catenary --km 0.5 --seed 3000 --scenes 24 --split test -o "$1" "${@:3}" >> "$2"
 }
 more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 --split train -o "$1" "${@:3}" >> "$2"; }
+last_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1080 --scenes 60 --split train -o "$1" "${@:3}" >> "$2"; }
 
-# -- robotnet-catenary: 20 (then 80) x 0.5 km train, 2 x 0.5 km val, 24 x 0.5 km test ------------
+# -- robotnet-catenary: 20 (then 80, then 140) x 0.5 km train, 2 x 0.5 km val, 24 x 0.5 km test ------------
 # samples of 300 points (the input of the seed's MAC and parameter comparisons), windows of at most 60 frames (2.4 m) cut
 # early at 300 points, so a mast's window is mostly one scan (stop 32: test mIoU 84.87 -> 87.99 %
 # against the 512-point, 150-frame windows shipped before); four stages, each fine-tuning (--init)
@@ -38,10 +40,11 @@ more_catenary_scenes() { $LI simulate catenary --km 0.5 --seed 1020 --scenes 60 
 #   1. 20 scenes, 30 epochs, lr 3e-3, sqrt-inverse-frequency class weights
 #   2. 60 more scenes (80), 5 epochs, lr 1e-3, same weights
 #   3. the 80 scenes, 3 epochs, lr 5e-4, no class weights (stop 24: trades rare-class recall for precision)
-#   4. the 80 scenes, 3 epochs, lr 3e-4, no class weights, every window (the wires' share restored)
+#   4. 60 more scenes (140), 2 epochs, lr 3e-4, no class weights, every window (the wires' share restored)
 # (stop 33: twice the scenes for half the epochs, the same time: validation 89.65 -> 90.39 %, test 87.99 -> 88.44 %;
 #  stop 37: stage 4, 13.4 min more: test mIoU 88.44 -> 89.08 % on s3000-s3003, 89.31 -> 89.94 % on s3004-s3023;
-#  stop 38: --common-share 0.2 in stages 1-3, stage 4 of 3 epochs: 46.9 -> 30.1 min, test 89.76 % on s3000-s3023 either way)
+#  stop 38: --common-share 0.2 in stages 1-3, stage 4 of 3 epochs: 46.9 -> 30.1 min, test 89.76 % on s3000-s3023 either way;
+#  stop 43: stage 4 on 140 scenes for 2 epochs instead of 80 for 3, +29 s: refined test mIoU 90.35 -> 90.96 %)
 if [ "$ONLY" = default ] || [ "$ONLY" = all ] || [ "$ONLY" = catenary ]; then
 CAT="$WORK/catenary"
 catenary_scenes "$CAT" "$WORK/sim_catenary.log"
@@ -54,8 +57,9 @@ $LI "${CAT_TRAIN[@]}" --epochs 5 --lr 0.001 --class-weights sqrt-inverse-frequen
     --init "$WORK/robotnet-catenary-1/best.safetensors" --out "$WORK/robotnet-catenary-2"
 $LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0005 --class-weights none --common-share 0.2 \
     --init "$WORK/robotnet-catenary-2/best.safetensors" --out "$WORK/robotnet-catenary-3"
+last_catenary_scenes "$CAT" "$WORK/sim_catenary.log"
 t0=$(date +%s)
-$LI "${CAT_TRAIN[@]}" --epochs 3 --lr 0.0003 --class-weights none \
+$LI "${CAT_TRAIN[@]}" --epochs 2 --lr 0.0003 --class-weights none \
     --init "$WORK/robotnet-catenary-3/best.safetensors" --out "$WORK/robotnet-catenary"
 t1=$(date +%s)
 # --seconds: the last stage's wall time; the card lists every stage's (from their log.csv)
