@@ -26,6 +26,7 @@ def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
             "--scan-labels", "file", "--spacing", "0.03", "--ros-bag", str(tmp_path / "progress.bag"))
     assert r.returncode == 0, r.stderr
     assert "registration: fitness" in r.stdout and "completion" in r.stdout
+    assert "no trajectory" not in r.stdout  # scan.poses.npz beside the scan: the visibility analysis ran
     result = json.loads((out / "progress.json").read_text())
     assert result["registration"]["translation_m"] < 0.02 and result["registration"]["rotation_deg"] < 0.2
     truth = {e["id"]: e for e in json.loads(paths["truth"].read_text())["elements"]}
@@ -51,6 +52,12 @@ def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
     assert len(heat) == len(sv.scan) and {"deviation", "design_element", "extra_object"} <= set(heat.fields)
     assert float(heat.fields["deviation"].mean()) == pytest.approx(result["deviation"]["mean"], abs=0.01)
     assert not list(out.glob("*.part"))
+    # without the robot's path every design surface counts as observable: the command says so
+    r = run("progress", "--scan", str(paths["scan"]), "--design", str(paths["design_mesh"]), "-o", str(tmp_path / "blind"),
+            "--scan-labels", "file", "--no-register", "--trajectory", "none", "--spacing", "0.05")
+    assert r.returncode == 0, r.stderr
+    assert "note: no trajectory" in " ".join(r.stdout.split()) and "lower bound" in " ".join(r.stdout.split())
+    assert not json.loads((tmp_path / "blind" / "progress.json").read_text())["inputs"]["trajectory"]
 
 
 def test_reference_command_and_bad_designs(tmp_path):

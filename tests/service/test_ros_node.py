@@ -127,7 +127,9 @@ def test_the_report_fields_carry_the_seed_message_and_completion():
     assert f["completion_pct"][2] == 0.0 and f["completion_pct"][1] == 100.0
     assert np.isnan(f["registration_fitness"])  # not registered
     assert json.loads(f["json"])["completion"]["missing"] == 1
-    assert "missing classes: chair" in summary_line(d)
+    assert "missing classes: chair" in summary_line(d) and "no trajectory" in summary_line(d)  # none given
+    d["inputs"]["trajectory"] = True
+    assert "no trajectory" not in summary_line(d)
 
 
 def test_the_scanner_position_follows_the_robots_heading():

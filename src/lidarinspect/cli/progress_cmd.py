@@ -94,6 +94,10 @@ def progress(
                       f"(built {row['built']}, partial {row['partial']}, missing {row['missing']})")
     dev = d["deviation"]
     con.print(f"deviation ({dev['method']}): mean {dev['mean']} m, p95 {dev['p95']} m; report: {paths['html']}")
+    if not d["inputs"]["trajectory"]:
+        con.print("note: no trajectory (--trajectory FILE, or <scan>.poses.npz beside the scan): every design surface "
+                  "counted as observable, so surfaces the scanner never looked at (a slab's top, a wall's outer face, a "
+                  "high beam) count as not built and completion is a lower bound")
 
 
 def reference(

@@ -85,11 +85,14 @@ def sensor_position(base: Any, quaternion: Any, offset: Any) -> np.ndarray:
 
 
 def summary_line(result: dict[str, Any]) -> str:
-    """One line for the service's answer: completion, element counts, missing classes."""
+    """One line for the service's answer: completion, element counts, missing classes (and a warning when the
+    comparison had no sensor positions: then surfaces never looked at count as not built)."""
     c = result["completion"]
     missing = result["message"]["missing_classes"]
+    blind = "" if result["inputs"].get("trajectory", True) else (
+        "; no trajectory (--trajectory or --odom-topic): surfaces never looked at count as not built")
     return (f"completion {c['completion_pct']}%: built {c['built']}, partial {c['partial']}, missing {c['missing']}, "
-            f"unobserved {c['unobserved']}; missing classes: {', '.join(missing) if missing else 'none'}")
+            f"unobserved {c['unobserved']}; missing classes: {', '.join(missing) if missing else 'none'}{blind}")
 
 
 class ProgressNode:
