@@ -107,8 +107,9 @@ def main() -> None:
             if client.returncode != 0:
                 raise SystemExit(client.stderr[-3000:] + text[-3000:])
             out = json.loads(client.stdout.strip().splitlines()[-1])
-            at = text.find(": ready:")  # the console wraps the node's ready line: join it up to its reference figures
-            ready = " ".join(text[at:text.find(" s);", at) + 3].split()) if at >= 0 else "(no ready line)"
+            flat = " ".join(text.split())  # the console wraps the node's ready line: unwrap, keep it up to its figures
+            at = flat.find(": ready:")
+            ready = flat[at + 2:flat.find(" s);", at) + 3] if at >= 0 else "(no ready line)"
             secs = np.array([c["seconds"] for c in out["calls"]])
             ok = [c for c in out["calls"] if c["success"]]
             if not ok:
