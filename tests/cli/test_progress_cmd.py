@@ -10,7 +10,7 @@ import pytest
 
 from _buildings import FAST, ROOMS, SEED
 from lidarinspect import io
-from lidarinspect.progress import load_reference
+from lidarinspect.progress import NO_TRAJECTORY_WARNING, load_reference
 from lidarinspect.sim.building_survey import simulate_building_survey, write_building_survey
 
 
@@ -28,6 +28,7 @@ def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
     assert "registration: fitness" in r.stdout and "completion" in r.stdout
     assert "no trajectory" not in r.stdout  # scan.poses.npz beside the scan: the visibility analysis ran
     result = json.loads((out / "progress.json").read_text())
+    assert result["warnings"] == []
     assert result["registration"]["translation_m"] < 0.02 and result["registration"]["rotation_deg"] < 0.2
     truth = {e["id"]: e for e in json.loads(paths["truth"].read_text())["elements"]}
     missing = {e["id"] for e in result["elements"] if e["status"] == "missing"}
@@ -56,8 +57,11 @@ def test_progress_writes_the_report_and_finds_the_missing_elements(tmp_path):
     r = run("progress", "--scan", str(paths["scan"]), "--design", str(paths["design_mesh"]), "-o", str(tmp_path / "blind"),
             "--scan-labels", "file", "--no-register", "--trajectory", "none", "--spacing", "0.05")
     assert r.returncode == 0, r.stderr
-    assert "note: no trajectory" in " ".join(r.stdout.split()) and "lower bound" in " ".join(r.stdout.split())
-    assert not json.loads((tmp_path / "blind" / "progress.json").read_text())["inputs"]["trajectory"]
+    assert f"note: {NO_TRAJECTORY_WARNING}" in " ".join(r.stdout.split())
+    blind = json.loads((tmp_path / "blind" / "progress.json").read_text())
+    assert not blind["inputs"]["trajectory"] and blind["warnings"] == [NO_TRAJECTORY_WARNING]
+    # the report carries the same words (one constant: the JSON, the report, the CLI and the ROS node agree)
+    assert f"- **warning**: {NO_TRAJECTORY_WARNING}" in (tmp_path / "blind" / "report.md").read_text()
 
 
 def test_reference_command_and_bad_designs(tmp_path):

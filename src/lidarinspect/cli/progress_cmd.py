@@ -47,7 +47,7 @@ def progress(
     from rich.console import Console
 
     from ..core.errors import ParameterError
-    from ..progress import CompareOptions, rigid_transform, run_progress
+    from ..progress import CompareOptions, rigid_transform, run_progress, run_warnings
     from ..progress import save_reference as _save_ref
     from ..progress.report import write_report
 
@@ -94,10 +94,8 @@ def progress(
                       f"(built {row['built']}, partial {row['partial']}, missing {row['missing']})")
     dev = d["deviation"]
     con.print(f"deviation ({dev['method']}): mean {dev['mean']} m, p95 {dev['p95']} m; report: {paths['html']}")
-    if not d["inputs"]["trajectory"]:
-        con.print("note: no trajectory (--trajectory FILE, or <scan>.poses.npz beside the scan): every design surface "
-                  "counted as observable, so surfaces the scanner never looked at (a slab's top, a wall's outer face, a "
-                  "high beam) count as not built and completion is a lower bound")
+    for warning in run_warnings(d["inputs"]):
+        con.print(f"note: {warning}")
 
 
 def reference(

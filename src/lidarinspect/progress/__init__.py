@@ -9,7 +9,7 @@ deviation, extra objects; :mod:`.visibility` decides what the robot could see) â
 
 from ._design import DesignModel, class_from_name
 from .compare import CompareOptions, ProgressResult, compare
-from .pipeline import ProgressRun, run_progress
+from .pipeline import NO_TRAJECTORY_WARNING, ProgressRun, run_progress, run_warnings
 from .reference import (
     Reference,
     load_reference,
@@ -53,4 +53,6 @@ __all__ = [
     "seen_through",
     "ProgressRun",
     "run_progress",
+    "run_warnings",
+    "NO_TRAJECTORY_WARNING",
 ]

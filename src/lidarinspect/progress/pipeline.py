@@ -17,13 +17,23 @@ from .reference import Reference, load_reference
 from .register import Registration, register, structure_mask
 from .visibility import load_trajectory, point_frames, trajectory_times
 
-__all__ = ["ProgressRun", "run_progress", "SCAN_LABELS", "REFERENCE_LABELS"]
+__all__ = ["ProgressRun", "run_progress", "run_warnings", "SCAN_LABELS", "REFERENCE_LABELS", "NO_TRAJECTORY_WARNING"]
 
 #: Where the scan's class labels come from ('auto': the scan's own labels when it has them — e.g. the
 #: output of ``lidarinspect segment`` — else the shipped indoor model).
 SCAN_LABELS = ("auto", "model", "file", "none")
 #: Where the reference's class labels come from: the design's own (default) or the model (seed 001).
 REFERENCE_LABELS = ("design", "model")
+#: The one wording of the no-trajectory warning, shared by the JSON result, the report, the CLI and the ROS node.
+NO_TRAJECTORY_WARNING = ("no trajectory (--trajectory FILE, <scan>.poses.npz beside the scan, or the ROS node's "
+                         "--odom-topic): every design surface counted as observable, so surfaces the scanner never "
+                         "looked at (a slab's top, a wall's outer face, a high beam) count as not built and completion "
+                         "is a lower bound")
+
+
+def run_warnings(inputs: dict[str, Any]) -> list[str]:
+    """The warnings a result's ``inputs`` call for (today: :data:`NO_TRAJECTORY_WARNING` when it had none)."""
+    return [] if inputs.get("trajectory", True) else [NO_TRAJECTORY_WARNING]
 
 
 @dataclass
@@ -39,7 +49,7 @@ class ProgressRun:
     timings: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON result: inputs, registration, completion, classes, elements, deviation, extras, and the
+        """The JSON result: inputs, warnings, registration, completion, classes, elements, deviation, extras, and the
         seed-001 message (reference file, prediction file, class names, counts, colours)."""
         classes = self.result.classes
         message = {"reference_file": self.inputs["design"], "prediction_file": self.inputs["scan"],
@@ -49,6 +59,7 @@ class ProgressRun:
                    "present": [c["present"] for c in classes],
                    "missing_classes": [c["class_name"] for c in classes if c["reference_points"] and not c["present"]]}
         return {"format": "lidarinspect-progress", "version": 1, "inputs": self.inputs,
+                "warnings": run_warnings(self.inputs),
                 "registration": self.registration.to_dict() if self.registration else None,
                 **self.result.to_dict(), "message": message, "timings": {k: round(v, 3) for k, v in self.timings.items()}}
 

@@ -28,7 +28,7 @@ import numpy as np
 from ..core._atomic import atomic_path
 from ..core.errors import WriteError
 from ..core.pointcloud import PointCloud
-from .pipeline import ProgressRun
+from .pipeline import ProgressRun, run_warnings
 
 __all__ = ["write_report", "heatmap_cloud"]
 
@@ -129,9 +129,7 @@ def _markdown(run: ProgressRun, images: dict[str, str]) -> str:
              f"- design: `{d['inputs']['design']}` ({d['inputs']['reference_points']:,} reference points)",
              f"- **overall completion: {_fmt(comp['completion_pct'], True)}** — elements built {comp['built']}, "
              f"partial {comp['partial']}, missing {comp['missing']}, unobserved {comp['unobserved']}"]
-    if not d["inputs"]["trajectory"]:
-        lines.append("- **no trajectory**: every design surface counted as observable, so elements the scanner never "
-                     "looked at (ceilings, high beams) may be reported missing; pass `--trajectory`")
+    lines += [f"- **warning**: {w}" for w in run_warnings(d["inputs"])]
     if d["registration"]:
         r = d["registration"]
         lines.append(f"- registration: fitness {r['fitness']:.3f}, inlier RMSE {r['inlier_rmse'] * 100:.2f} cm, "

@@ -29,7 +29,7 @@ import numpy as np
 from ..core.errors import LidarInspectError, ParameterError
 from ..core.pointcloud import PointCloud
 from ..io.ros_messages import pointcloud2_to_cloud
-from ..progress import CompareOptions, load_reference, run_progress
+from ..progress import CompareOptions, load_reference, run_progress, run_warnings
 from ..progress.prior import DEFAULT_ODDS
 from ..progress.report import heatmap_cloud, write_report
 from ..progress.visibility import load_trajectory
@@ -89,8 +89,7 @@ def summary_line(result: dict[str, Any]) -> str:
     comparison had no sensor positions: then surfaces never looked at count as not built)."""
     c = result["completion"]
     missing = result["message"]["missing_classes"]
-    blind = "" if result["inputs"].get("trajectory", True) else (
-        "; no trajectory (--trajectory or --odom-topic): surfaces never looked at count as not built")
+    blind = "".join(f"; {w}" for w in run_warnings(result["inputs"]))
     return (f"completion {c['completion_pct']}%: built {c['built']}, partial {c['partial']}, missing {c['missing']}, "
             f"unobserved {c['unobserved']}; missing classes: {', '.join(missing) if missing else 'none'}{blind}")
 
