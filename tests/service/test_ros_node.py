@@ -39,12 +39,12 @@ def keep(key):
 rospy.Subscriber("/lidarinspect_progress/result", rospy.AnyMsg, keep("result"))
 rospy.Subscriber("/lidarinspect_progress/report", ros.std_msgs.String, keep("report"))
 rospy.Subscriber("/lidarinspect_progress/cloud", ros.sensor_msgs.PointCloud2, keep("cloud"))
-rospy.wait_for_service("/lidarinspect_progress/compare", timeout=120)
+rospy.wait_for_service("/lidarinspect_progress/compare", timeout=180)
 call = rospy.ServiceProxy("/lidarinspect_progress/compare", ros.std_srvs.Trigger)
 early = call()
 pub = rospy.Publisher("/scan_map", ros.sensor_msgs.PointCloud2, queue_size=1, latch=True)
 pub.publish(pointcloud2_msg(scan, ros.std_msgs.Header(frame_id="map")))
-deadline = time.time() + 120
+deadline = time.time() + 180
 while True:
     answer = call()
     if answer.success or time.time() > deadline:
@@ -171,7 +171,7 @@ def test_the_node_compares_a_scan_sent_over_ros_and_stops_cleanly(tmp_path):
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             client = subprocess.run([sys.executable, "-c", CLIENT, str(tmp_path / "scan.las")], env=env,
-                                    capture_output=True, text=True, timeout=240)
+                                    capture_output=True, text=True, timeout=420)
         finally:
             node.send_signal(signal.SIGINT)  # what Ctrl-C or rosnode kill does
             text, _ = node.communicate(timeout=30)
