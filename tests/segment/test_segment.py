@@ -324,7 +324,7 @@ def test_the_tvm_backend_segments_a_survey_like_eager(tmp_path, survey, seg, mon
 
 def test_tta_adds_the_evidence_of_the_mirrored_survey(tmp_path, survey, seg):
     path, cloud = survey
-    tta = Segmenter(model="robotnet-catenary", batch_size=32, tta=True)
+    tta = Segmenter(model="robotnet-catenary", batch_size=32, tta=True, context=False)  # labels: the argmax
     both, plain = tta.predict(cloud), seg.predict(cloud)
     # the survey mirrored across the track centre (x = 0 in eq. 7), cut into the same windows
     mirrored = seg.predict(PointCloud(cloud.xyz * np.array([-1.0, 1.0, 1.0]), fields={"frame": cloud.fields["frame"]}))
@@ -332,7 +332,8 @@ def test_tta_adds_the_evidence_of_the_mirrored_survey(tmp_path, survey, seg):
     assert both.samples == plain.samples and np.array_equal(both.votes, plain.votes)
     agree = both.labels == np.argmax(plain.logp + mirrored.logp, axis=1)
     assert agree.mean() > 0.999 and not np.array_equal(both.labels, plain.labels)
-    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "t.las"), "--no-progress", "--tta"],
+    result = CliRunner().invoke(app, ["segment", str(path), "-o", str(tmp_path / "t.las"), "--no-progress", "--tta",
+                                      "--no-context"],
                                 env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert np.array_equal(io.read(tmp_path / "t.las").fields["label"], both.labels)
@@ -417,3 +418,17 @@ def test_shifted_window_passes_add_evidence_and_do_not_depend_on_tiles(tmp_path,
         Segmenter(shifts=0)
     result = CliRunner().invoke(app, ["segment", "--stream", str(path), "-o", str(tmp_path / "x.las"), "--shifts", "2"])
     assert isinstance(result.exception, ParameterError) and "--shifts" in str(result.exception)
+
+
+def test_the_context_stage_runs_by_default_and_can_be_turned_off(survey, seg):
+    _, cloud = survey
+    assert seg.context_stage("catenary") is not None
+    off = Segmenter(model="robotnet-catenary", batch_size=32, context=False)
+    assert off.context_stage("catenary") is None
+    a, b = seg.predict(cloud), off.predict(cloud)
+    assert np.array_equal(a.logp, b.logp) and np.array_equal(a.votes, b.votes)  # the same network evidence
+    assert not np.array_equal(a.labels, b.labels)
+    truth = np.asarray(cloud.fields["label"])
+    assert np.mean(a.labels == truth) > np.mean(b.labels == truth)  # 150 m never trained on: better with it
+    with pytest.raises(ParameterError, match="no context stage"):
+        Segmenter(model="robotnet-building", context=True).load("building")

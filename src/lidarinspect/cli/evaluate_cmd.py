@@ -93,6 +93,23 @@ def _load(checkpoint: Path, device: str) -> tuple[Any, dict[str, Any]]:
     return model.to(device).eval(), dict(ckpt.contract)
 
 
+def _context(checkpoint: Path, wanted: bool | None) -> Any:
+    """The checkpoint's context stage (None when it has none or ``wanted`` is False)."""
+    from ..models.context import context_path, load_context
+    from ..models.pretrained import resolve_checkpoint
+
+    if wanted is False:
+        return None
+    ckpt = resolve_checkpoint(checkpoint)
+    path = context_path(ckpt.path) if getattr(ckpt, "path", None) is not None else None
+    if path is None or not path.is_file():
+        if wanted:
+            raise ParameterError(f"--context: {checkpoint} has no context stage ({path}); fit one with "
+                                 "`lidarinspect train-context` or drop --context")
+        return None
+    return load_context(path, ckpt)
+
+
 def evaluate(
     checkpoint: Annotated[Path, typer.Argument(help="Checkpoint (.safetensors) written by `lidarinspect train`, "
                                                     "or a pretrained name (`lidarinspect models --pretrained`).")],
@@ -109,6 +126,10 @@ def evaluate(
                                                 "a dropper point of their scan frame become dropper): on by default "
                                                 "for catenary models, as in `segment`; --no-refine scores the model "
                                                 "alone.", show_default=False)] = None,
+    context: Annotated[bool | None, typer.Option("--context/--no-context", help="Score the labels `segment` gives "
+                                                 "with the model's context stage (NAME.context.safetensors beside "
+                                                 "the checkpoint): on by default when it has one, as in `segment`; "
+                                                 "--no-context scores without it.", show_default=False)] = None,
     shifts: Annotated[int, typer.Option(help="Score the labels `segment --shifts N` gives: N passes of frame windows, "
                                         "each 1/N of a window further along, the evidence summed (catenary models).")] = 1,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
@@ -136,11 +157,12 @@ def evaluate(
         raise ParameterError("--device cuda: no CUDA device is available; use --device cpu")
     from ..core.schema import get_schema
     from ..models.refine import refinable
-    from ..train.evaluate import dropper_refiner, evaluate_model
+    from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model
     from ..train.plots import plot_confusion
     from ..train.report import report_markdown, write_report
 
     model, contract = _load(checkpoint, device)
+    stage = _context(checkpoint, context)
     stride = parse_block_stride(block_stride)
     dataset = dataset_from_contract(data, split, contract, stride, shifts)
     if len(dataset) == 0:
@@ -150,16 +172,18 @@ def evaluate(
     refine = refinable(schema) if refine is None else refine
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None, knn=knn,
-                            refine=dropper_refiner(dataset, schema, spacing) if refine else None)
+                            refine=dropper_refiner(dataset, schema, spacing) if refine else None,
+                            context=context_relabeler(dataset, stage, spacing) if stage is not None else None)
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 
     rules = set(scene_label_rules(dataset.source, [split]))
     trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
-    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "shifts": shifts, "knn": knn,
+    report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "context": stage is not None, "shifts": shifts, "knn": knn,
               "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
               "label_rule": ", ".join(sorted(rules)) or None, **report}
-    title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + dropper refinement' if refine else ''}"
+    title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + context stage' if stage is not None else ''}"
+             f"{' + dropper refinement' if refine else ''}"
              f"{f' + {shifts} window passes (--shifts)' if shifts > 1 else ''} on {data} ({split})")
     paths = write_report(report, out, title=title)
     png = plot_confusion(report["matrix"], schema.names, Path(out) / "confusion.png", title=f"confusion: {title}")

@@ -25,6 +25,7 @@ app = typer.Typer(
 
 def _register_subcommands() -> None:
     from .compile_cmd import compile_model
+    from .context_cmd import train_context
     from .evaluate_cmd import evaluate
     from .export_cmd import export
     from .models_cmd import models
@@ -38,6 +39,7 @@ def _register_subcommands() -> None:
     app.add_typer(simulate_app, name="simulate")
     app.command(name="models")(models)
     app.command(name="train")(train)
+    app.command(name="train-context")(train_context)
     app.command(name="evaluate")(evaluate)
     app.command(name="segment")(segment)
     app.command(name="export")(export)

@@ -81,6 +81,11 @@ def segment(
     shifts: Annotated[int, typer.Option(help="Catenary models: label every point from N passes of frame windows, "
                                         "each cut 1/N of a window further along, and sum the evidence (N times the "
                                         "time; held-out test scenes, with the default dropper refinement: mIoU 90.73 -> 91.67 % with 4).")] = 1,
+    context: Annotated[bool | None, typer.Option("--context/--no-context", help="Catenary models with a context "
+                                                 "stage (the shipped robotnet-catenary; on by default for them): relabel "
+                                                 "each point from the network's evidence in boxes of 5 cm to 1.5 m around "
+                                                 "it (a small MLP, little time). --context refuses a model without one; "
+                                                 "not used with --stream.", show_default=False)] = None,
     block_stride: Annotated[str, typer.Option(help=BLOCK_STRIDE_HELP)] = "auto",
     frame_stride: Annotated[str, typer.Option(help="Catenary files: label every N-th frame as one "
                                               "sub-survey, for a survey recorded slower than the model was trained "
@@ -100,6 +105,8 @@ def segment(
             raise ParameterError("--frame-stride applies to files; --stream labels the frames as they arrive")
         if shifts != 1:
             raise ParameterError("--shifts applies to files; --stream labels one trailing window as the frames arrive")
+        if context:
+            raise ParameterError("--context applies to files; --stream sees no frames ahead of the ones it labels")
         _stream(stream, out, model, backend, batch_size, seed, threads, realtime, speed, emit_every, tta, knn,
                 kernels, refine)
         return
@@ -119,7 +126,7 @@ def segment(
     seg = Segmenter(model=model, scene=scene, backend=backend, batch_size=batch_size, seed=seed, threads=threads,
                     tta=tta, block_stride=parse_block_stride(block_stride),
                     frame_stride=parse_frame_stride(frame_stride), knn=knn, kernels=kernels, refine=refine,
-                    shifts=shifts)
+                    shifts=shifts, context=context)
     console = Console(highlight=False)
     tiles = None
     if engine == "dask":

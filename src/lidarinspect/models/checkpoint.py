@@ -41,7 +41,7 @@ from ..core.errors import ParameterError, ReadError, SchemaMismatch
 from ..core.schema import ClassSchema, get_schema
 
 __all__ = ["FORMAT", "VERSION", "Checkpoint", "save_checkpoint", "load_checkpoint", "read_contract",
-           "state_path", "save_state", "load_state", "versions"]
+           "state_path", "save_state", "load_state", "versions", "weights_digest"]
 
 FORMAT = "lidarinspect-checkpoint"
 VERSION = 1
@@ -62,7 +62,8 @@ def state_path(path: str | os.PathLike) -> Path:
     return p.with_name(p.name.removesuffix(".safetensors") + ".state.pt")
 
 
-def _digest(tensors: dict[str, torch.Tensor]) -> str:
+def weights_digest(tensors: dict[str, torch.Tensor]) -> str:
+    """SHA-256 (hex) of a state dict's names, dtypes, shapes and bytes (the checkpoint's checksum)."""
     h = hashlib.sha256()
     for name in sorted(tensors):
         t = tensors[name].detach().cpu().contiguous()
@@ -140,7 +141,7 @@ def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, contract: d
         raise ParameterError(f"checkpoint contract lacks {missing}")
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     doc = {"format": FORMAT, "version": VERSION, "versions": versions(), **_jsonable(contract)}
-    meta = {_CONTRACT_KEY: json.dumps(doc, allow_nan=False), _HASH_KEY: _digest(tensors),
+    meta = {_CONTRACT_KEY: json.dumps(doc, allow_nan=False), _HASH_KEY: weights_digest(tensors),
             "format": "pt"}
     with atomic_path(path) as tmp:
         save_file(tensors, str(tmp), metadata=meta)
@@ -210,7 +211,7 @@ def load_checkpoint(
     path = Path(path)
     meta, tensors = _open(path, tensors=True)
     contract = _parse_contract(meta, path)
-    if meta.get(_HASH_KEY) != _digest(tensors):
+    if meta.get(_HASH_KEY) != weights_digest(tensors):
         raise ReadError("checkpoint weights do not match their checksum (the file is damaged)", path)
     ckpt = Checkpoint(tensors, contract, path)
     if expect_schema is not None:

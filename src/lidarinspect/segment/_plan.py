@@ -56,6 +56,8 @@ class SamplingPlan:
     frame_stride: int | str = 1
     trained_spacing: float | None = None
     shifts: int = 1
+    #: a context stage relabels from the evidence of whole aligned runs (tiles must hold whole runs)
+    context: bool = False
 
     @classmethod
     def from_contract(cls, contract: dict[str, Any]) -> SamplingPlan:

@@ -44,8 +44,10 @@ def window_tile_key(frame: np.ndarray, plan: SamplingPlan, tile_windows: int) ->
     interleaved sub-survey: ``frame_stride`` times as many frames; 'auto': the largest stride's).
     With ``plan.shifts`` > 1, tiles are rounded up to whole runs of ``SHIFT_RUN_WINDOWS`` widths
     (of the sub-survey; 'auto': of the survey's frames): shifted passes keep only their blocks
-    inside such a run, so none spans two tiles."""
-    if plan.shifts > 1:
+    inside such a run, so none spans two tiles. A plan with a context stage (``plan.context``) is rounded
+    the same way: the stage reads whole runs of ``SHIFT_RUN_WINDOWS`` widths of the survey's frames
+    (:mod:`lidarinspect.models.context`)."""
+    if plan.shifts > 1 or plan.context:
         unit = SHIFT_RUN_WINDOWS if plan.frame_stride != "auto" else SHIFT_RUN_WINDOWS // MAX_FRAME_STRIDE
         tile_windows = -(-tile_windows // unit) * unit
     return np.floor_divide(frame, plan.frames_per_window * _unit_strides(plan) * tile_windows)

@@ -32,7 +32,7 @@ def settings_of(seg: Segmenter) -> dict[str, Any]:
     return {"model": seg.model_spec, "scene": seg.scene, "backend": seg.backend_name, "batch_size": seg.batch_size,
             "seed": seg.seed, "threads": 1, "frame_spacing": seg.frame_spacing, "tta": seg.tta, "refine": seg.refine,
             "shifts": seg.shifts, "block_stride": seg.block_stride, "frame_stride": seg.frame_stride, "knn": seg.knn,
-            "kernels": seg.kernels}
+            "kernels": seg.kernels, "context": seg.context}
 
 
 def worker_segmenter(settings: dict[str, Any], scene: str) -> Segmenter:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -22,10 +22,11 @@ from ..core.errors import MissingField, ParameterError
 from ..core.pointcloud import PointCloud
 from ..core.schema import IGNORE, ClassSchema
 from ..deploy import ALIASES, BACKENDS, KERNELS, KNN_BACKENDS, KNN_SEARCHES, make_backend
+from ..models.context import ContextStage, context_path, load_context, softmax_evidence
 from ..models.pretrained import default_pretrained, resolve_checkpoint
 from ..models.refine import check_refinable, refinable, vertical_droppers
 from ..preprocess.features import mirror_x, model_features
-from ..preprocess.tiling import MAX_SHIFTS
+from ..preprocess.tiling import MAX_SHIFTS, SHIFT_RUN_WINDOWS
 from ._plan import SamplingPlan, check_frame_stride, check_intensity_scale
 from ._samples import block_samples, window_samples
 
@@ -110,6 +111,12 @@ class Segmenter:
             part window, which scored below none), so the labels still do not depend on chunks, tiles
             or engine. Block (building) models refuse more than 1: their blocks overlap already
             (``block_stride``).
+        context: the model's context stage (``NAME.context.safetensors`` beside its checkpoint,
+            :mod:`lidarinspect.models.context`): each point relabelled by a small MLP from the
+            network's evidence in boxes of 5 cm to 1.5 m around it, after the fusion and before
+            ``refine``. ``None`` (the default): on when the model has one (the shipped
+            ``robotnet-catenary``); ``True`` refuses a model without one; ``False`` turns it off.
+            Streaming (:mod:`lidarinspect.segment.stream`) does not use it: it sees no frames ahead.
         knn: the kNN search of the backends that take one (``torch``, ``torch-aot``; see
             :class:`lidarinspect.deploy.TorchBackend`): ``"grid"`` (the default: a grid of cells
             per sample, exact; ~4× faster than the KD-tree on catenary windows, ~2× on building
@@ -130,7 +137,7 @@ class Segmenter:
                  batch_size: int = 8, seed: int = 0, threads: int | None = None,
                  frame_spacing: float = FRAME_SPACING, tta: bool = False, block_stride: float | str | None = "auto",
                  frame_stride: int | str = "auto", knn: str = "grid", kernels: str = "fused",
-                 refine: bool | None = None, shifts: int = 1) -> None:
+                 refine: bool | None = None, shifts: int = 1, context: bool | None = None) -> None:
         if scene is not None and scene not in SCENES:
             raise ParameterError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
         if batch_size < 1:
@@ -155,7 +162,9 @@ class Segmenter:
         if isinstance(shifts, bool) or not isinstance(shifts, int) or not 1 <= shifts <= MAX_SHIFTS:
             raise ParameterError(f"shifts must be a whole number in 1..{MAX_SHIFTS}, got {shifts!r}")
         self.shifts = shifts
+        self.context = None if context is None else bool(context)
         self._loaded: dict[str, tuple[Any, Any, SamplingPlan]] = {}
+        self._contexts: dict[str, ContextStage | None] = {}
 
     def load(self, scene: str | None = None) -> tuple[Any, Any, SamplingPlan]:
         """(checkpoint, backend, plan) for ``scene`` (cached)."""
@@ -171,6 +180,10 @@ class Segmenter:
                 check_refinable(ckpt.schema)
             plan = (SamplingPlan.from_contract(ckpt.contract).with_block_stride(self.block_stride)
                     .with_frame_stride(self.frame_stride).with_shifts(self.shifts))
+            stage = self._context_stage(ckpt, plan)
+            if stage is not None:
+                plan = replace(plan, context=True)
+            self._contexts[spec] = stage
             name = ALIASES.get(self.backend_name, self.backend_name)
             knn = {"knn": self.knn} if name in KNN_BACKENDS else {}
             if name == "torch":
@@ -183,6 +196,28 @@ class Segmenter:
             backend.warmup((views * self.batch_size, plan.points, channels))  # a compiled backend compiles here
             self._loaded[spec] = (ckpt, backend, plan)
         return self._loaded[spec]
+
+    def _context_stage(self, ckpt: Any, plan: SamplingPlan) -> ContextStage | None:
+        """The checkpoint's context stage (``NAME.context.safetensors`` beside it) unless turned off."""
+        path = context_path(ckpt.path) if ckpt.path is not None else None
+        if self.context is False or path is None or not path.is_file():
+            if self.context:
+                raise ParameterError(f"context=True, but the model '{ckpt.model_name}' has no context stage "
+                                     f"({path or 'no checkpoint file'}); fit one with `lidarinspect train-context`")
+            return None
+        if plan.kind != "windows":
+            raise ParameterError(f"a context stage reads frame windows' runs; the model '{ckpt.model_name}' cuts blocks")
+        stage = load_context(path, ckpt)
+        if stage.run_frames != plan.frames_per_window * SHIFT_RUN_WINDOWS:
+            raise ParameterError(f"context stage {path} reads runs of {stage.run_frames} frames, but this model's "
+                                 f"tiles hold runs of {plan.frames_per_window * SHIFT_RUN_WINDOWS}; refit it")
+        return stage
+
+    def context_stage(self, scene: str | None = None) -> ContextStage | None:
+        """The context stage the labels of ``scene``'s model go through (None: none)."""
+        self.load(scene)
+        spec = self.model_spec if self.model_spec != "auto" else default_pretrained(SCENES[scene or self.scene])
+        return self._contexts.get(spec)
 
     def refines(self, schema: ClassSchema) -> bool:
         """Whether labels of a model with ``schema`` get the vertical-dropper refinement."""
@@ -206,14 +241,17 @@ class Segmenter:
 
     def predict(self, cloud: PointCloud, bounds: tuple[np.ndarray, np.ndarray] | None = None,
                 on_batch: Callable[[int], None] | None = None, samples: Any = None,
-                scene: str | None = None) -> Prediction:
+                scene: str | None = None, use_context: bool = True) -> Prediction:
         """Labels for every point of ``cloud``. ``bounds``: the whole scene's local (lo, hi) when
         ``cloud`` is a tile of a building (block grid, floor height and room_xyz use them).
         ``samples``: an iterable of (idx, center) to use instead of the plan's windows / blocks.
-        ``scene``: the scene type of a tile (None: this segmenter's, else guessed from ``cloud``)."""
+        ``scene``: the scene type of a tile (None: this segmenter's, else guessed from ``cloud``).
+        ``use_context``: False skips the model's context stage (streaming, which sees no frames ahead)."""
         if not isinstance(cloud, PointCloud):
             raise ParameterError(f"predict needs a PointCloud, got {type(cloud).__name__}")
-        ckpt, backend, plan = self.load(scene or self.scene or guess_scene(cloud))
+        scene = scene or self.scene or guess_scene(cloud)
+        ckpt, backend, plan = self.load(scene)
+        stage = self.context_stage(scene) if use_context else None
         n, k = len(cloud), len(ckpt.schema)
         logp = np.zeros((n, k), dtype=np.float32)
         votes = np.zeros(n, dtype=np.int32)
@@ -268,6 +306,11 @@ class Segmenter:
             flush()
         ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
         best = np.argmax(logp, axis=1)
+        if stage is not None:
+            t0 = time.perf_counter()
+            seen = np.flatnonzero(votes > 0)
+            best[seen] = stage.relabel(cloud.xyz[seen], self._frames(cloud)[seen], softmax_evidence(logp[seen], votes[seen]))
+            t["fuse"] += time.perf_counter() - t0
         if self.refines(ckpt.schema):
             best = vertical_droppers(cloud.xyz, self._frames(cloud), best, ckpt.schema)
         labels = np.where(votes > 0, ids[best], IGNORE).astype(np.uint8)

@@ -109,7 +109,7 @@ class FrameStream:
         n, parts = len(window), max(1, -(-len(window) // self.plan.points))
         rng_key = [self.seg.seed, int(frames[0][0])]
         samples = [(cover_chunk(n, self.plan.points, p, np.random.default_rng(rng_key)), center) for p in range(parts)]
-        pred = self.seg.predict(window.with_fields(frame=zs), samples=samples)
+        pred = self.seg.predict(window.with_fields(frame=zs), samples=samples, use_context=False)
         out, start = [], 0
         first_pending = len(frames) - len(emitted)
         for k, ((i, c, t), m) in enumerate(zip(frames, sizes, strict=True)):

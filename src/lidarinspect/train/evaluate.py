@@ -23,7 +23,7 @@ from ..core.errors import ParameterError, SchemaMismatch
 from ..core.metrics import ConfusionMatrix
 from ..core.schema import IGNORE, ClassSchema, get_schema
 
-__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion", "dropper_refiner"]
+__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion", "dropper_refiner", "context_relabeler"]
 
 #: ``on_scene(scene_id, index (m,) int64, pred (m,) int64, label (m,) int64)``, called once per scene
 SceneCallback = Callable[[str, np.ndarray, np.ndarray, np.ndarray], None]
@@ -77,6 +77,11 @@ class SceneFusion:
         seen = np.flatnonzero(self.votes)
         return seen, self.logp[seen].argmax(axis=1), self.label[seen]
 
+    def evidence(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(index, summed log-probabilities (m, K), votes (m,)) of every point seen at least once."""
+        seen = np.flatnonzero(self.votes)
+        return seen, self.logp[seen], self.votes[seen]
+
 
 def _collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
     import torch
@@ -110,6 +115,7 @@ def evaluate_model(
     mirror: tuple[str, ...] | None = None,
     knn: str = "model",
     refine: SceneRefiner | None = None,
+    context: SceneRefiner | None = None,
 ) -> dict[str, Any]:
     """Run ``model`` over ``dataset``, fuse overlapping predictions per point, and score them.
 
@@ -138,6 +144,9 @@ def evaluate_model(
             model time, 99.985 % of the labels the same).
         refine: called with each scene's fused prediction before it is scored; what it returns
             is scored instead (:func:`dropper_refiner`: the rule ``segment`` applies to catenary models by default).
+        context: called with each scene's (scene, index, class probabilities (m, K)) before ``refine``;
+            the prediction it returns replaces the argmax (:func:`context_relabeler`: a model's context
+            stage, as ``segment`` runs it).
 
     Returns:
         the report dict of :func:`evaluate_predictions` plus ``points_scored`` (distinct
@@ -172,7 +181,13 @@ def evaluate_model(
     samples = predictions = 0
 
     def close(scene: str) -> None:
-        index, pred, label = open_scenes.pop(scene).result()
+        fusion = open_scenes.pop(scene)
+        index, pred, label = fusion.result()
+        if context is not None:
+            from ..models.context import softmax_evidence
+
+            _, logp, votes = fusion.evidence()
+            pred = context(scene, index, softmax_evidence(logp, votes))
         if refine is not None:
             pred = refine(scene, index, pred)
         assert cm is not None
@@ -258,6 +273,23 @@ def dropper_refiner(dataset: Any, schema: ClassSchema, frame_spacing: float = 0.
         return vertical_droppers(cloud.xyz[index], frames, pred, schema)
 
     return refine
+
+
+def context_relabeler(dataset: Any, stage: Any, frame_spacing: float = 0.04) -> SceneRefiner:
+    """A model's context stage (:class:`lidarinspect.models.context.ContextStage`) for the scenes of
+    ``dataset``: each scene's points relabelled from their class probabilities, frames as in
+    :func:`dropper_refiner`. Called as ``(scene, index, prob)``."""
+    entries = {e.id: e for e in dataset.entries}
+
+    def relabel(scene: str, index: np.ndarray, prob: np.ndarray) -> np.ndarray:
+        cloud = dataset.source.read_cloud(entries[scene])
+        if "frame" in cloud.fields:
+            frames = np.asarray(cloud.fields["frame"]).astype(np.int64)[index]
+        else:
+            frames = np.floor(cloud.xyz[index, 2] / frame_spacing).astype(np.int64)
+        return stage.relabel(cloud.xyz[index], frames, prob)
+
+    return relabel
 
 
 def _schema_of(dataset: Any) -> ClassSchema | None:
