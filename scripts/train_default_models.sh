@@ -67,7 +67,7 @@ $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT"
     --name robotnet-catenary --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh catenary"
 # stage 5 (stop 47), the context stage (lidarinspect.models.context): 60 more scenes the network never saw
 # (seeds 5000-5059, their own folder), the network's evidence there, a 2-layer MLP fitted on it (6 epochs);
-# `segment` and `evaluate` run it by default (stop 47: held-out test mIoU, refined, 90.95 -> see the card)
+# `segment` and `evaluate` run it by default (stop 47: held-out test mIoU, refined, 90.95 -> 92.47 %)
 CTX="$WORK/catenary-context"
 $LI simulate catenary --km 0.5 --seed 5000 --scenes 60 --split train -o "$CTX" >> "$WORK/sim_catenary.log"
 $LI train-context robotnet-catenary "$CTX" --threads "$OMP_NUM_THREADS" \
