@@ -157,7 +157,7 @@ def evaluate(
         raise ParameterError("--device cuda: no CUDA device is available; use --device cpu")
     from ..core.schema import get_schema
     from ..models.refine import refinable
-    from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model
+    from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model, scene_points
     from ..train.plots import plot_confusion
     from ..train.report import report_markdown, write_report
 
@@ -170,10 +170,11 @@ def evaluate(
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
     spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
     refine = refinable(schema) if refine is None else refine
+    points = scene_points(dataset, spacing)  # one read of a scene for both steps
     report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
                             mirror=tuple(contract["features"]) if tta else None, knn=knn,
-                            refine=dropper_refiner(dataset, schema, spacing) if refine else None,
-                            context=context_relabeler(dataset, stage, spacing) if stage is not None else None)
+                            refine=dropper_refiner(dataset, schema, spacing, points) if refine else None,
+                            context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 

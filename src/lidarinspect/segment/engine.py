@@ -306,12 +306,13 @@ class Segmenter:
             flush()
         ids = np.array([c.id for c in ckpt.schema.classes], dtype=np.uint8)
         best = np.argmax(logp, axis=1)
+        frames = self._frames(cloud) if stage is not None or self.refines(ckpt.schema) else None
         if stage is not None:
             t0 = time.perf_counter()
             seen = np.flatnonzero(votes > 0)
-            best[seen] = stage.relabel(cloud.xyz[seen], self._frames(cloud)[seen], softmax_evidence(logp[seen], votes[seen]))
+            best[seen] = stage.relabel(cloud.xyz[seen], frames[seen], softmax_evidence(logp[seen], votes[seen]))
             t["fuse"] += time.perf_counter() - t0
         if self.refines(ckpt.schema):
-            best = vertical_droppers(cloud.xyz, self._frames(cloud), best, ckpt.schema)
+            best = vertical_droppers(cloud.xyz, frames, best, ckpt.schema)
         labels = np.where(votes > 0, ids[best], IGNORE).astype(np.uint8)
         return Prediction(labels, logp, votes, count, t)

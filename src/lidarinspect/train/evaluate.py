@@ -23,7 +23,7 @@ from ..core.errors import ParameterError, SchemaMismatch
 from ..core.metrics import ConfusionMatrix
 from ..core.schema import IGNORE, ClassSchema, get_schema
 
-__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion", "dropper_refiner", "context_relabeler"]
+__all__ = ["evaluate_predictions", "evaluate_model", "SceneFusion", "dropper_refiner", "context_relabeler", "scene_points"]
 
 #: ``on_scene(scene_id, index (m,) int64, pred (m,) int64, label (m,) int64)``, called once per scene
 SceneCallback = Callable[[str, np.ndarray, np.ndarray, np.ndarray], None]
@@ -255,39 +255,54 @@ def evaluate_model(
     return report
 
 
-def dropper_refiner(dataset: Any, schema: ClassSchema, frame_spacing: float = 0.04) -> SceneRefiner:
-    """The rule ``segment`` applies to catenary models by default (:func:`lidarinspect.models.refine.vertical_droppers`) for the
-    scenes of ``dataset`` (its ``source`` and ``entries``); frames from each cloud's 'frame' field,
-    else from z in steps of ``frame_spacing`` metres. Refuses a schema without the rule's classes."""
-    from ..models.refine import check_refinable, vertical_droppers
+ScenePoints = Callable[[str, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-    check_refinable(schema)
+
+def scene_points(dataset: Any, frame_spacing: float = 0.04) -> ScenePoints:
+    """``(scene, index) -> (xyz (m, 3), frames (m,))`` of the points ``index`` of a scene of ``dataset`` (its
+    ``source`` and ``entries``): frames from the cloud's 'frame' field, else from z in steps of
+    ``frame_spacing`` metres. The last scene read is kept, so the steps after one scene's fusion read it once."""
     entries = {e.id: e for e in dataset.entries}
+    last: dict[str, Any] = {}
 
-    def refine(scene: str, index: np.ndarray, pred: np.ndarray) -> np.ndarray:
-        cloud = dataset.source.read_cloud(entries[scene])
+    def points(scene: str, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if last.get("scene") != scene:
+            last.update(scene=scene, cloud=dataset.source.read_cloud(entries[scene]))
+        cloud = last["cloud"]
         if "frame" in cloud.fields:
             frames = np.asarray(cloud.fields["frame"]).astype(np.int64)[index]
         else:
             frames = np.floor(cloud.xyz[index, 2] / frame_spacing).astype(np.int64)
-        return vertical_droppers(cloud.xyz[index], frames, pred, schema)
+        return cloud.xyz[index], frames
+
+    return points
+
+
+def dropper_refiner(dataset: Any, schema: ClassSchema, frame_spacing: float = 0.04,
+                    points: ScenePoints | None = None) -> SceneRefiner:
+    """The rule ``segment`` applies to catenary models by default (:func:`lidarinspect.models.refine.vertical_droppers`) for the
+    scenes of ``dataset``, their points from ``points`` (default: :func:`scene_points`). Refuses a schema
+    without the rule's classes."""
+    from ..models.refine import check_refinable, vertical_droppers
+
+    check_refinable(schema)
+    points = points or scene_points(dataset, frame_spacing)
+
+    def refine(scene: str, index: np.ndarray, pred: np.ndarray) -> np.ndarray:
+        return vertical_droppers(*points(scene, index), pred, schema)
 
     return refine
 
 
-def context_relabeler(dataset: Any, stage: Any, frame_spacing: float = 0.04) -> SceneRefiner:
+def context_relabeler(dataset: Any, stage: Any, frame_spacing: float = 0.04,
+                      points: ScenePoints | None = None) -> SceneRefiner:
     """A model's context stage (:class:`lidarinspect.models.context.ContextStage`) for the scenes of
-    ``dataset``: each scene's points relabelled from their class probabilities, frames as in
-    :func:`dropper_refiner`. Called as ``(scene, index, prob)``."""
-    entries = {e.id: e for e in dataset.entries}
+    ``dataset``, their points from ``points`` (default: :func:`scene_points`): each scene's points
+    relabelled from their class probabilities. Called as ``(scene, index, prob)``."""
+    points = points or scene_points(dataset, frame_spacing)
 
     def relabel(scene: str, index: np.ndarray, prob: np.ndarray) -> np.ndarray:
-        cloud = dataset.source.read_cloud(entries[scene])
-        if "frame" in cloud.fields:
-            frames = np.asarray(cloud.fields["frame"]).astype(np.int64)[index]
-        else:
-            frames = np.floor(cloud.xyz[index, 2] / frame_spacing).astype(np.int64)
-        return stage.relabel(cloud.xyz[index], frames, prob)
+        return stage.relabel(*points(scene, index), prob)
 
     return relabel
 
