@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _survey import survey_path
 
 
 def main() -> None:
@@ -26,15 +27,11 @@ def main() -> None:
     p.add_argument("--work", type=Path, default=Path("runs/segment_bench"))
     args = p.parse_args()
 
-    from lidarinspect.cli import main as cli
     from lidarinspect.core.metrics import ConfusionMatrix
     from lidarinspect.io import read
     from lidarinspect.segment.engine import Segmenter
 
-    survey = args.work / f"cat_{args.km:g}km_1mps" / "catenary-s9100.las"
-    if not survey.is_file():
-        cli(["simulate", "catenary", "--km", str(args.km), "--seed", "9100", "--split", "test",
-             "-o", str(survey.parent)])
+    survey = survey_path(args.km, 1.0, args.work)
     cloud = read(survey)
     off, on = Segmenter(scene="catenary", context=False), Segmenter(scene="catenary")
     names = list(off.load("catenary")[0].schema.names)
