@@ -65,12 +65,13 @@ t1=$(date +%s)
 # --seconds: the last stage's wall time; the card lists every stage's (from their log.csv)
 $PY scripts/ship_pretrained.py "$WORK/robotnet-catenary/best.safetensors" "$CAT" \
     --name robotnet-catenary --seconds $((t1 - t0)) --threads "$OMP_NUM_THREADS" --command "scripts/train_default_models.sh catenary"
-# stage 5 (stop 47), the context stage (lidarinspect.models.context): 60 more scenes the network never saw
-# (seeds 5000-5059, their own folder), the network's evidence there, a 2-layer MLP fitted on it (6 epochs);
-# `segment` and `evaluate` run it by default (stop 47: held-out test mIoU, refined, 90.95 -> 92.47 %)
+# stage 5, the context stage (lidarinspect.models.context; stop 47, its features and 180 scenes stop 48):
+# 180 more scenes the network never saw (seeds 5000-5179, their own folder), the network's evidence there,
+# a 2-layer MLP fitted on the points it is not sure of (8 epochs), then scored on the test scenes
+# (--score: the figures `models --pretrained` shows). `segment` and `evaluate` run it by default.
 CTX="$WORK/catenary-context"
-$LI simulate catenary --km 0.5 --seed 5000 --scenes 60 --split train -o "$CTX" >> "$WORK/sim_catenary.log"
-$LI train-context robotnet-catenary "$CTX" --threads "$OMP_NUM_THREADS" \
+$LI simulate catenary --km 0.5 --seed 5000 --scenes 180 --split train -o "$CTX" >> "$WORK/sim_catenary.log"
+$LI train-context robotnet-catenary "$CTX" --epochs 8 --threads "$OMP_NUM_THREADS" --score "$CAT" \
     -o src/lidarinspect/models/pretrained/robotnet-catenary.context.safetensors
 fi
 

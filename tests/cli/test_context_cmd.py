@@ -87,3 +87,23 @@ def test_refusals(tmp_path, scenes):
              "no context stage")
     _refused(["segment", "--stream", "x.frames.npz", "--context", "-o", str(tmp_path / "s.las")],
              "--context applies to files")
+
+
+def test_score_keeps_the_held_out_figures_evaluate_prints(tmp_path, scenes):
+    held = tmp_path / "held"
+    r = runner.invoke(app, ["simulate", "catenary", "--km", "0.05", "--seed", "535353", "--split", "test", "-o", str(held)])
+    assert r.exit_code == 0, r.output
+    ckpt = tmp_path / "mine.safetensors"
+    shutil.copy(pretrained_info("robotnet-catenary").path, ckpt)
+    _refused(["train-context", str(ckpt), str(scenes), "--score", str(scenes)], "no test split")
+    assert not context_path(ckpt).exists()  # refused before fitting
+    r = runner.invoke(app, ["train-context", str(ckpt), str(scenes), "--epochs", "1", "--hidden", "16",
+                            "--threads", "1", "--score", str(held)])
+    assert r.exit_code == 0, r.output
+    scored = load_context(context_path(ckpt), load_pretrained("robotnet-catenary")).contract["test"]
+    r = runner.invoke(app, ["evaluate", str(ckpt), str(held), "-o", str(tmp_path / "ev")])
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "ev" / "report.json").read_text())
+    assert report["context"] is True and report["refine"] is True
+    assert scored["miou"] == pytest.approx(report["miou"]) and scored["points"] == report["points_scored"]
+    assert set(scored["iou"]) == {c["name"] for c in report["per_class"]} and f"{100 * report['miou']:.2f} %" in r.output

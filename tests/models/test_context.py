@@ -19,6 +19,7 @@ from lidarinspect.models.context import (
     load_context,
     save_context,
     softmax_evidence,
+    sure_points,
 )
 from lidarinspect.models.pretrained import load_pretrained
 
@@ -34,7 +35,7 @@ def _cloud(n=3000, frames=200, seed=0):
 def test_features_have_the_documented_width_and_see_the_neighbours():
     xyz, frame, prob = _cloud()
     f = context_features(xyz, frame, prob, run_frames=960)
-    assert f.shape == (len(xyz), 8 * 10 + 8 + 12) == (len(xyz), feature_count(8))
+    assert f.shape == (len(xyz), 8 * 34 + 8 + 12) == (len(xyz), feature_count(8))
     assert f.dtype == np.float32 and np.isfinite(f).all()
     assert np.allclose(f[:, :8], prob, atol=1e-6)  # the point's own probabilities first
     # a box mean is a mean of probabilities: rows sum to 1
@@ -45,7 +46,30 @@ def test_features_have_the_documented_width_and_see_the_neighbours():
     lone = np.vstack([xyz, [[50.0, 50.0, 4.0]]])
     g = context_features(lone, np.r_[frame, 100], np.vstack([prob, np.eye(8)[3]]), 960)
     assert np.allclose(g[-1, 16 + 27:16 + 35], np.eye(8)[3])
-    assert np.allclose(g[-1, -12:], 0)  # and it is the mean position of its boxes
+    assert np.allclose(g[-1, 88:100], 0)  # and it is the mean position of its boxes
+    assert np.allclose(g[-1, 100:], 0)  # and its class's centroid; the other classes are absent
+
+
+def test_class_offsets_measure_from_each_class_centroid():
+    # a contact-wire point and two dropper points 0.3 m across from it, 0.2 m apart in height
+    xyz = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.3, 0.2, 0.0]])
+    prob = np.eye(8)[[0, 1, 1]]
+    g = context_features(xyz, np.zeros(3, int), prob, 960)
+    first = 100 + 3 * 24  # the 1.5 m box: all three points in one voxel
+    across, up, along = (g[0, first + 8 * d:first + 8 * d + 8] for d in range(3))
+    assert np.isclose(across[1], -0.3 / 1.5) and np.isclose(up[1], -0.1 / 1.5) and np.isclose(along[1], 0)
+    assert np.allclose([across[0], up[0]], 0)  # its own class's centroid is itself
+    assert np.allclose(np.delete(across, [0, 1]), 0)  # classes the box does not hold give 0
+    assert np.isclose(g[1, first + 8 + 1], -0.1 / 1.5)  # the lower dropper point sits under its centroid
+
+
+def test_sure_points_are_confident_wires_and_poles():
+    names = ["contact wire", "dropper", "steady arm", "registration arm", "catenary wire", "pole",
+             "cantilever", "insulator"]
+    prob = np.full((4, 8), 0.001)
+    prob[0, 0] = prob[1, 5] = prob[2, 1] = 0.993
+    prob[3, 4] = 0.5
+    assert sure_points(prob, names).tolist() == [True, True, False, False]
 
 
 def test_features_depend_only_on_their_run_and_not_on_an_offset():
@@ -114,6 +138,10 @@ def test_damaged_and_foreign_files_raise_read_errors(tmp_path, base):
         load_context(bad, base)
     with pytest.raises(ReadError, match="without a context-stage contract"):
         load_context(base.path, base)  # a checkpoint is not a context stage
+    net = ContextNet(feature_count(8), 8, hidden=4)
+    old = save_context(tmp_path / "old.context.safetensors", net, base, 960, extra={"version": 1})
+    with pytest.raises(ReadError, match="version 1 file.*refit"):
+        load_context(old, base)  # stop 47's features differ
 
 
 def test_context_path_sits_beside_the_checkpoint(tmp_path):

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from lidarinspect.cli.evaluate_cmd import dataset_from_contract
 from lidarinspect.cli.main import app
 from lidarinspect.core.errors import ParameterError, ReadError, SchemaMismatch
+from lidarinspect.models.context import context_path, read_context_contract
 from lidarinspect.models.pretrained import (
     default_pretrained,
     list_pretrained,
@@ -71,10 +72,18 @@ def test_unknown_names_and_mismatched_expectations() -> None:
 def test_models_command_lists_the_pretrained_checkpoints_and_cards() -> None:
     result = CliRunner().invoke(app, ["models", "--pretrained"], env={"COLUMNS": "250"})
     assert result.exit_code == 0, result.output
+    staged = 0
     for name in NAMES:
         assert name in result.output
         miou = load_pretrained(name).contract["metrics"]["test"]["miou"]
-        assert f"{100 * miou:.2f} %" in result.output
+        stage = context_path(pretrained_info(name).path)
+        scored = read_context_contract(stage).get("test") if stage.is_file() else None
+        if scored:  # the labels segment gives by default: network + context stage + refinement
+            staged += 1
+            assert f"{100 * scored['miou']:.2f} % *" in result.output and scored["miou"] > miou
+        else:
+            assert f"{100 * miou:.2f} %" in result.output
+    assert staged == 1  # robotnet-catenary's stage ships with its held-out scores
     result = CliRunner().invoke(app, ["models", "--card", "robotnet-catenary"])
     assert result.exit_code == 0 and result.output.startswith("# Model card: `robotnet-catenary`")
     result = CliRunner().invoke(app, ["models", "--card", "nope"])

@@ -18,11 +18,14 @@ def train_context(
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Where to write the stage (default: "
                                              "CHECKPOINT.context.safetensors beside a checkpoint file; required "
                                              "for a pretrained name).")] = None,
-    epochs: Annotated[int, typer.Option(help="Passes over the scenes' points.")] = 6,
+    epochs: Annotated[int, typer.Option(help="Passes over the scenes' points that are not sure.")] = 12,
     hidden: Annotated[int, typer.Option(help="Width of the MLP's two hidden layers.")] = 256,
     lr: Annotated[float, typer.Option(help="Peak learning rate (one-cycle Adam).")] = 2e-3,
     seed: Annotated[int, typer.Option(help="Seed of the MLP's initialisation and batch order.")] = 0,
     threads: Annotated[int | None, typer.Option(help="Torch threads (default: torch's).")] = None,
+    score: Annotated[Path | None, typer.Option(help="Also score the fitted stage on this dataset's test split as "
+                                               "`evaluate` does by default, and keep the figures in its contract "
+                                               "(`lidarinspect models --pretrained` shows them).")] = None,
 ) -> None:
     """Fit the context stage `segment` and `evaluate` run after a catenary model (see --context there)."""
     import time
@@ -35,8 +38,10 @@ def train_context(
         RUN_WINDOWS,
         context_features,
         context_path,
+        load_context,
         save_context,
         softmax_evidence,
+        sure_points,
     )
     from ..models.pretrained import resolve_checkpoint
     from ..segment import SamplingPlan, Segmenter
@@ -58,6 +63,14 @@ def train_context(
     entries = source.split(split)
     if not entries:
         raise ParameterError(f"train-context: split '{split}' of {data} has no scenes")
+    if score is not None:
+        tested = {e.id for e in as_source(score).split("test")}
+        if not tested:
+            raise ParameterError(f"train-context --score: {score} has no test split to score on")
+        overlap = sorted(tested & {e.id for e in entries})
+        if overlap:
+            raise ParameterError(f"train-context --score: {len(overlap)} test scenes of {score} ({overlap[0]}, …) "
+                                 "are ones the stage is fitted on; score it on scenes it never saw")
     trained = set(((ckpt.contract.get("data") or {}).get("scenes") or {}).get("train") or [])
     seen = sorted(e.id for e in entries if e.id in trained)
     if seen:
@@ -85,16 +98,28 @@ def train_context(
         keep = pred.votes > 0
         frames = np.asarray(cloud.fields["frame"]).astype(np.int64) if "frame" in cloud.fields else \
             np.floor(cloud.xyz[:, 2] / seg.frame_spacing).astype(np.int64)
-        feats = context_features(cloud.xyz[keep], frames[keep], softmax_evidence(pred.logp[keep], pred.votes[keep]),
-                                 run_frames)
-        scenes.append((feats, lut[np.asarray(cloud.fields["label"]).astype(np.int64)[keep]]))
+        prob = softmax_evidence(pred.logp[keep], pred.votes[keep])
+        feats = context_features(cloud.xyz[keep], frames[keep], prob, run_frames)
+        fit = ~sure_points(prob, ckpt.schema.names)  # the points the stage will relabel
+        scenes.append((feats[fit], lut[np.asarray(cloud.fields["label"]).astype(np.int64)[keep]][fit]))
     predicted = time.perf_counter() - t0
     console.print(f"{len(scenes)} scenes labelled by {ckpt.model_name} in {predicted:.0f} s; fitting the context stage")
     net, info = fit_context(scenes, len(ckpt.schema), hidden=hidden, epochs=epochs, lr=lr, seed=seed,
                             progress=lambda ep, loss: console.print(f"  epoch {ep}/{epochs}: loss {loss:.4f}"))
-    save_context(out, net, ckpt, run_frames, extra={
-        "trained_on": {"data": str(data), "split": split, "scenes": [e.id for e in entries]},
-        "fit": {"epochs": epochs, "hidden": hidden, "lr": lr, "seed": seed, "points": int(info["points"]),
-                "predict_seconds": round(predicted, 1), "fit_seconds": round(info["seconds"], 1)}})
+    extra = {"trained_on": {"data": str(data), "split": split, "scenes": [e.id for e in entries]},
+             "fit": {"epochs": epochs, "hidden": hidden, "lr": lr, "seed": seed, "points": int(info["points"]),
+                     "points_fitted": "those not sure (models.context.sure_points)",
+                     "predict_seconds": round(predicted, 1), "fit_seconds": round(info["seconds"], 1)}}
+    save_context(out, net, ckpt, run_frames, extra=extra)
+    if score is not None:
+        from .evaluate_cmd import score_defaults
+
+        report = score_defaults(checkpoint, score, "test", load_context(out, ckpt))
+        extra["test"] = {"data": str(score), "split": "test", "points": int(report["points_scored"]),
+                         **{k: report[k] for k in ("miou", "mean_precision", "mean_accuracy", "overall_accuracy")},
+                         "iou": {c["name"]: c["iou"] for c in report["per_class"]}}
+        save_context(out, net, ckpt, run_frames, extra=extra)
+        console.print(f"held-out test ({score}): mIoU {100 * report['miou']:.2f} %, mean precision "
+                      f"{100 * report['mean_precision']:.2f} % (with the dropper refinement)")
     console.print(f"wrote {out} ({int(info['points']):,} points, loss {info['first_loss']:.4f} -> "
                   f"{info['last_loss']:.4f}, {predicted + info['seconds']:.0f} s in all)")

@@ -110,6 +110,25 @@ def _context(checkpoint: Path, wanted: bool | None) -> Any:
     return load_context(path, ckpt)
 
 
+def score_defaults(checkpoint: Path, data: Path, split: str, stage: Any, batch_size: int = 16) -> dict[str, Any]:
+    """The report of ``evaluate CHECKPOINT DATA --split SPLIT`` with its defaults on CPU (the dropper
+    refinement for a catenary model), ``stage`` as the context stage (None: without one)."""
+    from ..core.schema import get_schema
+    from ..models.refine import refinable
+    from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model, scene_points
+
+    model, contract = _load(checkpoint, "cpu")
+    dataset = dataset_from_contract(data, split, contract)
+    if len(dataset) == 0:
+        raise ParameterError(f"split '{split}' of {data} yields no samples; pick another split")
+    schema = contract_schema(contract) or get_schema(dataset.source.schema)
+    spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
+    points = scene_points(dataset, spacing)
+    return evaluate_model(model, dataset, batch_size, "cpu", schema=schema, knn="grid",
+                          refine=dropper_refiner(dataset, schema, spacing, points) if refinable(schema) else None,
+                          context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
+
+
 def evaluate(
     checkpoint: Annotated[Path, typer.Argument(help="Checkpoint (.safetensors) written by `lidarinspect train`, "
                                                     "or a pretrained name (`lidarinspect models --pretrained`).")],

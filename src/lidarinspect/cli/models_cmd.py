@@ -17,9 +17,12 @@ __all__ = ["models"]
 def _pretrained_table(console: Any) -> None:
     from rich.table import Table
 
+    from ..models.context import context_path, read_context_contract
     from ..models.pretrained import list_pretrained
 
-    table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)")
+    table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)",
+                  caption="test mIoU: on held-out scenes; * of the labels `segment` gives by default (the "
+                          "network, its context stage and the dropper refinement), else of the network alone")
     for col in ("name", "model", "classes", "features", "points", "test mIoU", "size", "task"):
         table.add_column(col, justify="right" if col in ("points", "test mIoU", "size") else "left",
                          no_wrap=col in ("name", "test mIoU"))
@@ -29,7 +32,10 @@ def _pretrained_table(console: Any) -> None:
             continue
         c = info.contract()
         test = (c.get("metrics") or {}).get("test") or {}
-        miou = f"{100 * test['miou']:.2f} %" if isinstance(test.get("miou"), (int, float)) else "-"
+        staged = (read_context_contract(context_path(info.path)).get("test") or {}) \
+            if context_path(info.path).is_file() else {}
+        test, mark = (staged, " *") if "miou" in staged else (test, "")
+        miou = f"{100 * test['miou']:.2f} %{mark}" if isinstance(test.get("miou"), (int, float)) else "-"
         table.add_row(info.name, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
                       ", ".join(c["features"]), str(c["points_per_sample"]), miou,
                       f"{info.path.stat().st_size / 1024:.0f} KiB", info.task)

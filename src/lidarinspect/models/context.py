@@ -6,9 +6,12 @@ points around it over a few metres tells more. The context stage is a small per-
 (Tu & Bai's auto-context, 2010) whose input is the point's own class probabilities and the mean
 probabilities and point counts of boxes of 3 × 3 × 3 voxels around it, at four sizes in space
 (5 cm … 1.5 m) and four across the scan plane with one frame along the track (the same and the
-two neighbouring scans), and where the point lies in each spatial box's points. It is trained on the network's output for simulated scenes that the
-network never saw (``lidarinspect train-context``) and stored beside the checkpoint as
-``NAME.context.safetensors``, whose contract names the weights it was fitted to (their SHA-256):
+two neighbouring scans), where the point lies in each spatial box's points, and where it lies from
+each class's probability-weighted centroid in every box (a dropper clamp hangs a few centimetres
+under the messenger that the frames either side of it see; a bracket's points lie on the mast side
+of its insulator). It is fitted, on the points it will relabel (not :func:`sure_points`), to the
+network's output for simulated scenes that the network never saw (``lidarinspect train-context``)
+and stored beside the checkpoint as ``NAME.context.safetensors``, whose contract names the weights it was fitted to (their SHA-256):
 a context stage never runs on another network's output.
 
 The boxes are counted within aligned runs of :data:`RUN_WINDOWS` frame windows (the runs that
@@ -41,10 +44,12 @@ from ._context_kernels import neighbour_sums
 from .checkpoint import Checkpoint, weights_digest
 
 __all__ = ["ContextStage", "ContextNet", "context_features", "context_path", "load_context", "save_context",
-           "FORMAT", "SCALES_M", "feature_count", "FRAME_SCALES_M", "RUN_WINDOWS", "softmax_evidence", "SURE_CLASSES", "SURE_P"]
+           "FORMAT", "SCALES_M", "feature_count", "FRAME_SCALES_M", "RUN_WINDOWS", "softmax_evidence", "SURE_CLASSES", "SURE_P", "sure_points",
+           "read_context_contract"]
 
 FORMAT = "lidarinspect-context"
-VERSION = 1
+#: 2: class-centroid offsets in every box, fitted on the points that are not sure (stop 48); 1: stop 47
+VERSION = 2
 _KEY = "lidarinspect.context"
 #: cube sizes (m) of the spatial boxes (each box: 3 × 3 × 3 of them)
 SCALES_M = (0.05, 0.15, 0.5, 1.5)
@@ -89,31 +94,50 @@ def _box_means(cells: np.ndarray, values: np.ndarray, want: np.ndarray | slice) 
     return acc[inv] / acn[inv, None], np.log1p(acn[inv])
 
 
+def _class_offsets(pos: np.ndarray, mass: np.ndarray, moments: np.ndarray, scale: tuple[float, float, float]) -> np.ndarray:
+    """Where each point lies from each class's probability-weighted centroid of its box, per axis in
+    ``scale`` units (clipped to ±3; 0 where the box holds under 0.001 of the class): (n, 3 · K).
+    ``mass`` (n, K) mean probabilities; ``moments`` (n, 3 · K) mean probability × position, axis by axis."""
+    k = mass.shape[1]
+    held = mass > 1e-3
+    out = []
+    for d in range(3):
+        centroid = moments[:, d * k:(d + 1) * k] / np.maximum(mass, 1e-3)
+        out.append(np.where(held, np.clip((pos[:, d:d + 1] - centroid) / scale[d], -3.0, 3.0), 0.0))
+    return np.concatenate(out, axis=1)
+
+
 def _run_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray,
                   want: np.ndarray | slice = slice(None)) -> np.ndarray:
     """The features of the points ``want`` of one run (the boxes count all of its points)."""
     rel = xyz - xyz.min(axis=0)
-    rel_f = frames - frames.min()
+    rel_f = (frames - frames.min()).astype(np.float64)
     k = prob.shape[1]
-    both = np.concatenate([prob, rel], axis=1)
+    at = np.column_stack([rel[:, 0], rel[:, 1], rel_f])  # across, up, frames along
+    spatial = np.concatenate([prob, rel] + [prob * rel[:, d:d + 1] for d in range(3)], axis=1)
+    framed = np.concatenate([prob] + [prob * at[:, d:d + 1] for d in range(3)], axis=1)
     cols = [prob[want], np.log(prob[want] + 1e-6) / 10]
-    offsets = []
+    offsets, by_class = [], []
     for s in SCALES_M:
-        mean, cnt = _box_means(np.floor(rel / s).astype(np.int64), both, want)
+        mean, cnt = _box_means(np.floor(rel / s).astype(np.int64), spatial, want)
         cols += [mean[:, :k], cnt[:, None] / 5]
-        offsets.append((rel[want] - mean[:, k:]) / s)  # where the point lies in its box's mass, in box sizes
+        offsets.append((rel[want] - mean[:, k:k + 3]) / s)  # where the point lies in its box's mass, in box sizes
+        by_class.append(_class_offsets(rel[want], mean[:, :k], mean[:, k + 3:], (s, s, s)))
     for s in FRAME_SCALES_M:
-        cells = np.column_stack([np.floor(rel[:, :2] / s).astype(np.int64), rel_f])
-        mean, cnt = _box_means(cells, prob, want)
-        cols += [mean, cnt[:, None] / 5]
-    return np.concatenate(cols + offsets, axis=1).astype(np.float32)
+        cells = np.column_stack([np.floor(rel[:, :2] / s).astype(np.int64), rel_f.astype(np.int64)])
+        mean, cnt = _box_means(cells, framed, want)
+        cols += [mean[:, :k], cnt[:, None] / 5]
+        by_class.append(_class_offsets(at[want], mean[:, :k], mean[:, k:], (s, s, 1.0)))
+    return np.concatenate(cols + offsets + by_class, axis=1).astype(np.float32)
 
 
 def context_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray, run_frames: int) -> np.ndarray:
     """The context stage's input, computed per aligned run of ``run_frames`` frames (a run's features
-    depend on its own points only): (n, K · 10 + 8 + 12) float32 — the point's probabilities and their
+    depend on its own points only): (n, K · 34 + 8 + 12) float32 — the point's probabilities and their
     logarithms / 10, then per box (4 spatial, 4 per-frame) the mean probabilities and log(1 + points) / 5,
-    then per spatial box the point's offset (3) from the mean position of the box's points, in box sizes."""
+    then per spatial box the point's offset (3) from the mean position of the box's points, in box sizes,
+    then per box (4 spatial, then 4 per-frame) its offset from each class's probability-weighted centroid
+    in the box (3 · K: across, up, along; in box sizes, along the track in frames for the per-frame boxes)."""
     xyz = np.asarray(xyz, np.float64)
     frames = np.asarray(frames).astype(np.int64).reshape(-1)
     prob = np.asarray(prob, np.float64)
@@ -143,9 +167,19 @@ def _runs(frames: np.ndarray, run_frames: int) -> list[slice | np.ndarray]:
     return np.split(order, np.flatnonzero(np.diff(run[order])) + 1)
 
 
+def sure_points(prob: np.ndarray, classes: list[str] | tuple[str, ...]) -> np.ndarray:
+    """(n,) bool: the points whose most likely class is one of :data:`SURE_CLASSES` with probability
+    >= :data:`SURE_P`. The stage keeps their labels and is fitted on the other points only."""
+    prob = np.asarray(prob)
+    names = list(classes)
+    sure_ids = [names.index(c) for c in SURE_CLASSES if c in names]
+    return (prob.max(axis=1) >= SURE_P) & np.isin(prob.argmax(axis=1), sure_ids)
+
+
 def feature_count(num_classes: int) -> int:
     """Width of :func:`context_features` for ``num_classes`` classes."""
-    return num_classes * 10 + len(SCALES_M) + len(FRAME_SCALES_M) + 3 * len(SCALES_M)
+    boxes = len(SCALES_M) + len(FRAME_SCALES_M)
+    return num_classes * (2 + boxes + 3 * boxes) + boxes + 3 * len(SCALES_M)
 
 
 class ContextNet(nn.Module):
@@ -182,9 +216,7 @@ class ContextStage:
         if len(xyz) != len(frames) or len(prob) != len(frames):
             raise ParameterError(f"relabel: xyz {xyz.shape}, frames {frames.shape} and prob {prob.shape} differ in length")
         out = prob.argmax(axis=1)
-        names = list(self.contract["classes"])
-        sure_ids = [names.index(c) for c in SURE_CLASSES if c in names]
-        unsure = ~((prob.max(axis=1) >= SURE_P) & np.isin(out, sure_ids))
+        unsure = ~sure_points(prob, self.contract["classes"])
         with torch.inference_mode():
             for rows in _runs(frames, self.run_frames):
                 want = np.flatnonzero(unsure[rows])
@@ -212,23 +244,38 @@ def save_context(path: str | os.PathLike, net: ContextNet, base: Checkpoint, run
     return path
 
 
-def load_context(path: str | os.PathLike, base: Checkpoint) -> ContextStage:
-    """Read a context stage and check it was fitted to ``base``'s weights and classes; a missing,
-    damaged or foreign file → :class:`ReadError`, another network's → :class:`SchemaMismatch`."""
-    path = Path(path)
+def _read(path: Path, tensors: bool) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """(contract, tensors) of a context stage file; ReadError when it is missing, damaged or foreign."""
     if not path.is_file():
         raise ReadError("no such context stage file", path)
     try:
         with safe_open(str(path), framework="pt", device="cpu") as fh:
             meta = fh.metadata() or {}
-            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
+            weights = {k: fh.get_tensor(k) for k in fh.keys()} if tensors else {}
         contract = json.loads(meta[_KEY])
     except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
         raise ReadError(f"not a readable context stage (damaged or truncated?): {exc}", path) from None
     except KeyError:
         raise ReadError("a safetensors file without a context-stage contract", path) from None
-    if not isinstance(contract, dict) or contract.get("format") != FORMAT or contract.get("version") != VERSION:
-        raise ReadError(f"not a '{FORMAT}' version {VERSION} file", path)
+    if not isinstance(contract, dict) or contract.get("format") != FORMAT:
+        raise ReadError(f"not a '{FORMAT}' file", path)
+    if contract.get("version") != VERSION:
+        raise ReadError(f"a '{FORMAT}' version {contract.get('version')} file; this lidarinspect computes version "
+                        f"{VERSION}'s features: refit it with `lidarinspect train-context`", path)
+    return contract, weights
+
+
+def read_context_contract(path: str | os.PathLike) -> dict[str, Any]:
+    """The contract of a context stage file (what it was fitted on, its held-out scores), without
+    its weights or a check against a network; ReadError as :func:`load_context`."""
+    return _read(Path(path), tensors=False)[0]
+
+
+def load_context(path: str | os.PathLike, base: Checkpoint) -> ContextStage:
+    """Read a context stage and check it was fitted to ``base``'s weights and classes; a missing,
+    damaged or foreign file → :class:`ReadError`, another network's → :class:`SchemaMismatch`."""
+    path = Path(path)
+    contract, tensors = _read(path, tensors=True)
     if contract.get("base_sha256") != weights_digest(base.state_dict):
         raise SchemaMismatch(f"this context stage was fitted to other weights than {base.path or 'the checkpoint'}'s "
                              "(their SHA-256 differs); refit it with `lidarinspect train-context`", path)

@@ -43,6 +43,8 @@ def fit_context(scenes: Sequence[tuple[np.ndarray, np.ndarray]], num_classes: in
         raise ParameterError(f"fit_context: labels must be class indices 0..{num_classes - 1} or {IGNORE}")
     x, y = torch.from_numpy(feats[keep]), torch.from_numpy(labels[keep])
     n = len(x)
+    if n == 0:
+        raise ParameterError("fit_context: the scenes hold no labelled points to fit on")
     if n < batch_size:
         batch_size = max(1, n)
     gen = torch.Generator().manual_seed(seed)
