@@ -46,3 +46,25 @@ def test_bad_input_is_refused():
         fit_context([(x, y[:10])], 4)
     with pytest.raises(ParameterError, match="epochs"):
         fit_context([(x, y)], 4, epochs=0)
+    with pytest.raises(ParameterError, match="no labelled points"):
+        fit_context([(x, np.full(len(x), 255))], 4)
+    with pytest.raises(ParameterError, match="class_weights must be 4"):
+        fit_context([(x, y)], 4, class_weights=[1.0, 2.0])
+    with pytest.raises(ParameterError, match="class_weights"):
+        fit_context([(x, y)], 4, class_weights=[1.0, 0.0, 1.0, 1.0])
+
+
+def test_a_class_weight_raises_that_class_recall():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(3000, 2)).astype(np.float32)
+    y = (x[:, 0] + 0.8 * rng.normal(size=3000) > 0.6).astype(np.int64)  # overlapping classes, 1 the rarer
+
+    def recall(weights):
+        import torch
+
+        net, _ = fit_context([(x, y)], 2, hidden=8, epochs=4, batch_size=64, seed=0, class_weights=weights)
+        with torch.no_grad():
+            pred = net(torch.from_numpy(x)).argmax(1).numpy()
+        return np.mean(pred[y == 1] == 1)
+
+    assert recall([1.0, 4.0]) > recall(None) + 0.1

@@ -208,8 +208,8 @@ class ContextStage:
         """Class indices (n,) int64 from the network's probabilities ``prob`` (n, K), one run at a time
         (memory: one run's features). A point the network gives a class of :data:`SURE_CLASSES` with
         probability >= :data:`SURE_P` keeps it without the MLP (it still counts in its neighbours' boxes):
-        on the 10 km survey of ``benchmarks/context_bench.py`` 85 % of the points, of whose labels the
-        MLP would have changed 42 (0.003 %)."""
+        on the 10 km survey of ``benchmarks/context_bench.py`` 85 % of the points. The MLP is fitted on
+        the other points only (``lidarinspect train-context``)."""
         xyz, prob = np.asarray(xyz, np.float64), np.asarray(prob, np.float64)
         frames = np.asarray(frames).astype(np.int64).reshape(-1)
         context_features(xyz[:0], frames[:0], prob[:0], self.run_frames)  # the shape checks

@@ -25,10 +25,12 @@ __all__ = ["fit_context"]
 
 def fit_context(scenes: Sequence[tuple[np.ndarray, np.ndarray]], num_classes: int, hidden: int = 256,
                 epochs: int = 6, lr: float = 2e-3, batch_size: int = 1024, seed: int = 0,
-                progress: Callable[[int, float], None] | None = None) -> tuple[ContextNet, dict[str, float]]:
+                progress: Callable[[int, float], None] | None = None,
+                class_weights: Sequence[float] | None = None) -> tuple[ContextNet, dict[str, float]]:
     """Train a :class:`ContextNet` with cross-entropy (one-cycle Adam) on every labelled point of
     ``scenes``. Returns the net (eval mode) and {"points", "seconds", "first_loss", "last_loss"}
-    (mean loss of the first and last epoch). ``progress(epoch, mean_loss)`` after each epoch."""
+    (mean loss of the first and last epoch). ``progress(epoch, mean_loss)`` after each epoch.
+    ``class_weights``: (K,) weights of the classes in the loss (None: all 1)."""
     if not scenes:
         raise ParameterError("fit_context: no scenes to fit on")
     if epochs < 1 or hidden < 1 or batch_size < 1 or not lr > 0:
@@ -41,6 +43,11 @@ def fit_context(scenes: Sequence[tuple[np.ndarray, np.ndarray]], num_classes: in
     keep = labels != IGNORE
     if np.any((labels[keep] < 0) | (labels[keep] >= num_classes)):
         raise ParameterError(f"fit_context: labels must be class indices 0..{num_classes - 1} or {IGNORE}")
+    weight = None
+    if class_weights is not None:
+        weight = torch.tensor(list(class_weights), dtype=torch.float32)
+        if weight.shape != (num_classes,) or not bool(torch.all(weight > 0)):
+            raise ParameterError(f"fit_context: class_weights must be {num_classes} numbers > 0, got {list(class_weights)}")
     x, y = torch.from_numpy(feats[keep]), torch.from_numpy(labels[keep])
     n = len(x)
     if n == 0:
@@ -61,7 +68,7 @@ def fit_context(scenes: Sequence[tuple[np.ndarray, np.ndarray]], num_classes: in
         total = 0.0
         for i in range(steps):
             b = perm[i * batch_size:(i + 1) * batch_size]
-            loss = torch.nn.functional.cross_entropy(net(x[b]), y[b])
+            loss = torch.nn.functional.cross_entropy(net(x[b]), y[b], weight=weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
