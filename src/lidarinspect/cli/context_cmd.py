@@ -112,9 +112,9 @@ def train_context(
                      "predict_seconds": round(predicted, 1), "fit_seconds": round(info["seconds"], 1)}}
     save_context(out, net, ckpt, run_frames, extra=extra)
     if score is not None:
-        from .evaluate_cmd import score_defaults
+        from .evaluate_cmd import score as score_split
 
-        report = score_defaults(checkpoint, score, "test", load_context(out, ckpt))
+        report = score_split(checkpoint, score, "test", load_context(out, ckpt))[0]
         extra["test"] = {"data": str(score), "split": "test", "points": int(report["points_scored"]),
                          **{k: report[k] for k in ("miou", "mean_precision", "mean_accuracy", "overall_accuracy")},
                          "iou": {c["name"]: c["iou"] for c in report["per_class"]}}

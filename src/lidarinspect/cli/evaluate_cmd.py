@@ -110,23 +110,29 @@ def _context(checkpoint: Path, wanted: bool | None) -> Any:
     return load_context(path, ckpt)
 
 
-def score_defaults(checkpoint: Path, data: Path, split: str, stage: Any, batch_size: int = 16) -> dict[str, Any]:
-    """The report of ``evaluate CHECKPOINT DATA --split SPLIT`` with its defaults on CPU (the dropper
-    refinement for a catenary model), ``stage`` as the context stage (None: without one)."""
+def score(checkpoint: Path, data: Path, split: str, stage: Any, *, refine: bool | None = None,
+          batch_size: int = 16, device: str = "cpu", num_workers: int = 0, tta: bool = False, knn: str = "grid",
+          shifts: int = 1, block_stride: Any = None) -> tuple[dict[str, Any], Any, Any, dict[str, Any]]:
+    """Score a checkpoint on a split as ``lidarinspect evaluate`` does (its defaults: the dropper
+    refinement for a catenary model, the grid kNN), ``stage`` as the context stage (None: without).
+    Returns (report, dataset, schema, contract); ``report["refine"]`` says whether it refined."""
     from ..core.schema import get_schema
     from ..models.refine import refinable
     from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model, scene_points
 
-    model, contract = _load(checkpoint, "cpu")
-    dataset = dataset_from_contract(data, split, contract)
+    model, contract = _load(checkpoint, device)
+    dataset = dataset_from_contract(data, split, contract, block_stride, shifts)
     if len(dataset) == 0:
-        raise ParameterError(f"split '{split}' of {data} yields no samples; pick another split")
+        raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
     schema = contract_schema(contract) or get_schema(dataset.source.schema)
     spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
-    points = scene_points(dataset, spacing)
-    return evaluate_model(model, dataset, batch_size, "cpu", schema=schema, knn="grid",
-                          refine=dropper_refiner(dataset, schema, spacing, points) if refinable(schema) else None,
-                          context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
+    refine = refinable(schema) if refine is None else refine
+    points = scene_points(dataset, spacing)  # one read of a scene for both steps
+    report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
+                            mirror=tuple(contract["features"]) if tta else None, knn=knn,
+                            refine=dropper_refiner(dataset, schema, spacing, points) if refine else None,
+                            context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
+    return {"refine": refine, **report}, dataset, schema, contract
 
 
 def evaluate(
@@ -174,26 +180,14 @@ def evaluate(
         device = "cuda" if torch.cuda.is_available() else "cpu"
     elif device == "cuda" and not torch.cuda.is_available():
         raise ParameterError("--device cuda: no CUDA device is available; use --device cpu")
-    from ..core.schema import get_schema
-    from ..models.refine import refinable
-    from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model, scene_points
     from ..train.plots import plot_confusion
     from ..train.report import report_markdown, write_report
 
-    model, contract = _load(checkpoint, device)
     stage = _context(checkpoint, context)
-    stride = parse_block_stride(block_stride)
-    dataset = dataset_from_contract(data, split, contract, stride, shifts)
-    if len(dataset) == 0:
-        raise ParameterError(f"split '{split}' of {data} yields no samples; pick another --split")
-    schema = contract_schema(contract) or get_schema(dataset.source.schema)
-    spacing = float((contract.get("normalization") or {}).get("frame_spacing_m") or 0.04)
-    refine = refinable(schema) if refine is None else refine
-    points = scene_points(dataset, spacing)  # one read of a scene for both steps
-    report = evaluate_model(model, dataset, batch_size, device, schema=schema, num_workers=num_workers,
-                            mirror=tuple(contract["features"]) if tta else None, knn=knn,
-                            refine=dropper_refiner(dataset, schema, spacing, points) if refine else None,
-                            context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
+    report, dataset, schema, contract = score(
+        checkpoint, data, split, stage, refine=refine, batch_size=batch_size, device=device,
+        num_workers=num_workers, tta=tta, knn=knn, shifts=shifts, block_stride=parse_block_stride(block_stride))
+    refine = report.pop("refine")
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 
