@@ -32,8 +32,8 @@ def _pretrained_table(console: Any) -> None:
             continue
         c = info.contract()
         test = (c.get("metrics") or {}).get("test") or {}
-        staged = (read_context_contract(context_path(info.path)).get("test") or {}) \
-            if context_path(info.path).is_file() else {}
+        stage = context_path(info.path)
+        staged = (read_context_contract(stage).get("test") or {}) if stage.is_file() else {}
         test, mark = (staged, " *") if "miou" in staged else (test, "")
         miou = f"{100 * test['miou']:.2f} %{mark}" if isinstance(test.get("miou"), (int, float)) else "-"
         table.add_row(info.name, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
