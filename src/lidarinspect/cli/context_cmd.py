@@ -18,7 +18,7 @@ def train_context(
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Where to write the stage (default: "
                                              "CHECKPOINT.context.safetensors beside a checkpoint file; required "
                                              "for a pretrained name).")] = None,
-    epochs: Annotated[int, typer.Option(help="Passes over the scenes' points that are not sure.")] = 12,
+    epochs: Annotated[int, typer.Option(help="Passes over the scenes' points that are not sure.")] = 8,
     hidden: Annotated[int, typer.Option(help="Width of the MLP's two hidden layers.")] = 256,
     lr: Annotated[float, typer.Option(help="Peak learning rate (one-cycle Adam).")] = 2e-3,
     seed: Annotated[int, typer.Option(help="Seed of the MLP's initialisation and batch order.")] = 0,

@@ -11,8 +11,8 @@ each class's probability-weighted centroid in every box (a dropper clamp hangs a
 under the messenger that the frames either side of it see; a bracket's points lie on the mast side
 of its insulator). It is fitted, on the points it will relabel (not :func:`sure_points`), to the
 network's output for simulated scenes that the network never saw (``lidarinspect train-context``)
-and stored beside the checkpoint as ``NAME.context.safetensors``, whose contract names the weights it was fitted to (their SHA-256):
-a context stage never runs on another network's output.
+and stored beside the checkpoint as ``NAME.context.safetensors``, whose contract names the weights
+it was fitted to (their SHA-256): a context stage never runs on another network's output.
 
 The boxes are counted within aligned runs of :data:`RUN_WINDOWS` frame windows (the runs that
 every segmenting tile holds whole), on a voxel grid anchored at each run's own lowest corner, so
