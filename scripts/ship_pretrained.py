@@ -1,7 +1,8 @@
 """Evaluate a trained checkpoint on held-out scenes and ship it as a pretrained model with a card.
 
 Writes ``src/lidarinspect/models/pretrained/NAME.safetensors`` (the checkpoint, its contract
-extended with ``metrics.test`` and ``pretrained``) and ``NAME.md`` (the model card).
+extended with ``metrics.test``, ``metrics.test_default`` (the labels ``evaluate`` gives by default,
+``scripts/record_default_score.py``) and ``pretrained``) and ``NAME.md`` (the model card).
 
     python scripts/ship_pretrained.py runs/robotnet/best.safetensors data/catenary \\
         --name robotnet-catenary --seconds 1500 --command "scripts/train_default_models.sh"
@@ -18,7 +19,7 @@ from typing import Any
 
 import torch
 
-from lidarinspect.cli.evaluate_cmd import dataset_from_contract
+from lidarinspect.cli.evaluate_cmd import dataset_from_contract, record_default
 from lidarinspect.core.errors import ParameterError, ReadError
 from lidarinspect.core.schema import ClassSchema
 from lidarinspect.data import field_percentile
@@ -34,9 +35,12 @@ SHIFTS = 4  # the window passes a catenary card also scores (`segment --shifts 4
 
 def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], params: int, seconds: float,
                   eval_seconds: float, command: str, threads: int, tta: dict[str, Any] | None = None,
-                  variants: dict[str, dict[str, Any]] | None = None, refined: dict[str, Any] | None = None) -> str:
+                  variants: dict[str, dict[str, Any]] | None = None, refined: dict[str, Any] | None = None,
+                  default: dict[str, Any] | None = None) -> str:
     """The model card. ``refined``: a catenary model's scores with the vertical-dropper refinement
-    (``segment``'s and ``evaluate``'s default for it); ``test`` and ``tta`` are then the model alone."""
+    (``segment``'s and ``evaluate``'s default for it); ``test`` and ``tta`` are then the model alone.
+    ``default``: the figures of ``evaluate``'s defaults (``evaluate_cmd.held_out``); a building model's
+    card states them, scored with overlapping blocks."""
     cfg = contract.get("config") or {}
     data = contract.get("data") or {}
     scenes = data.get("scenes") or {}
@@ -79,6 +83,15 @@ def card_markdown(name: str, contract: dict[str, Any], test: dict[str, Any], par
             f"`segment` and `evaluate` label with the vertical-dropper refinement by default (no model time): mIoU "
             f"{100 * refined['miou']:.2f} %, mean precision {100 * refined['mean_precision']:.2f} % (below). The "
             "table is the model alone (`--no-refine`).", "",
+        ]
+    if default is not None and default.get("block_stride") is not None:
+        lines += [
+            f"`segment` and `evaluate` label with overlapping blocks by default ({default['block_stride']:.2f} m apart, "
+            f"`--block-stride auto`): mIoU {100 * default['miou']:.2f} %, mean precision "
+            f"{100 * default['mean_precision']:.2f} %, MA {100 * default['mean_accuracy']:.2f} %, OA "
+            f"{100 * default['overall_accuracy']:.2f} %; per class IoU: "
+            + ", ".join(f"{k} {100 * v:.2f}" for k, v in default["iou"].items() if v is not None)
+            + ". The table is the checkpoint's own stride (`--block-stride model`; less model time).", "",
         ]
     lines += [report_markdown(test, f"{name} on the held-out test scenes").strip().replace("## ", "### ", 1), ""]
     flags = "`--tta --no-refine`" if refined is not None else "`segment --tta`, `evaluate --tta`"
@@ -214,8 +227,9 @@ def main() -> None:
                               "command": args.command}
     PRETRAINED_DIR.mkdir(parents=True, exist_ok=True)
     out = save_checkpoint(PRETRAINED_DIR / f"{args.name}.safetensors", model, contract)
+    default = record_default(out, args.data)  # metrics.test_default: what `models --pretrained` lists
     card = card_markdown(args.name, contract, test, count_parameters(model), args.seconds, eval_seconds,
-                         args.command, args.threads, tta, variants, more.get("test_refine"))
+                         args.command, args.threads, tta, variants, more.get("test_refine"), default)
     tmp = PRETRAINED_DIR / f".{args.name}.md.tmp"
     tmp.write_text(card, encoding="utf-8")
     tmp.replace(PRETRAINED_DIR / f"{args.name}.md")

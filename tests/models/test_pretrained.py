@@ -75,15 +75,23 @@ def test_models_command_lists_the_pretrained_checkpoints_and_cards() -> None:
     staged = 0
     for name in NAMES:
         assert name in result.output
-        miou = load_pretrained(name).contract["metrics"]["test"]["miou"]
+        metrics = load_pretrained(name).contract["metrics"]
+        miou = metrics["test"]["miou"]
         stage = context_path(pretrained_info(name).path)
         scored = read_context_contract(stage).get("test") if stage.is_file() else None
         if scored:  # the labels segment gives by default: network + context stage + refinement
             staged += 1
             assert f"{100 * scored['miou']:.2f} % *" in result.output and scored["miou"] > miou
+        elif "test_default" in metrics:  # scripts/record_default_score.py: evaluate's defaults, no stage
+            assert f"{100 * metrics['test_default']['miou']:.2f} % *" in result.output
         else:
             assert f"{100 * miou:.2f} %" in result.output
     assert staged == 1  # robotnet-catenary's stage ships with its held-out scores
+    # the indoor model is listed as segment labels by default: overlapping blocks, a third of its block apart
+    building = load_pretrained("robotnet-building").contract
+    default = building["metrics"]["test_default"]
+    assert default["block_stride"] == pytest.approx(building["normalization"]["block_size"] / 3)
+    assert default["points"] >= building["metrics"]["test"]["points_scored"] and default["miou"] > 0.8
     result = CliRunner().invoke(app, ["models", "--card", "robotnet-catenary"])
     assert result.exit_code == 0 and result.output.startswith("# Model card: `robotnet-catenary`")
     result = CliRunner().invoke(app, ["models", "--card", "nope"])
@@ -179,6 +187,22 @@ def test_a_card_lists_the_test_scenes_it_scored_and_refuses_any_trained_on() -> 
     trained = contract["data"]["scenes"]["train"][0]
     with pytest.raises(SystemExit, match=trained):
         ship.card_markdown("robotnet-catenary", contract, {**test, "scenes": {trained: 1}}, 1, 60.0, 1.0, "cmd", 2)
+
+
+def test_a_building_card_states_the_overlapping_blocks_figures_its_listing_shows() -> None:
+    """scripts/ship_pretrained.py records evaluate's defaults (metrics.test_default); a block model's card
+    states them beside its own-stride table, a frame-window model's does not (its default is the refinement)."""
+    ship = _ship_script()
+    contract = load_pretrained("robotnet-building").contract
+    metrics = contract["metrics"]
+    default = metrics["test_default"]
+    card = ship.card_markdown("robotnet-building", contract, metrics["test"], 1, 60.0, 1.0, "cmd", 2, default=default)
+    assert f"overlapping blocks by default ({default['block_stride']:.2f} m apart" in card
+    assert f"mIoU {100 * default['miou']:.2f} %" in card and f"column {100 * default['iou']['column']:.2f}" in card
+    catenary = load_pretrained("robotnet-catenary").contract
+    plain = ship.card_markdown("robotnet-catenary", catenary, catenary["metrics"]["test"], 1, 60.0, 1.0, "cmd", 2,
+                               default={**default, "block_stride": None})
+    assert "overlapping blocks by default" not in plain
 
 
 def test_fine_tuning_a_shipped_model_lists_its_recorded_stages_first() -> None:

@@ -112,12 +112,11 @@ def train_context(
                      "predict_seconds": round(predicted, 1), "fit_seconds": round(info["seconds"], 1)}}
     save_context(out, net, ckpt, run_frames, extra=extra)
     if score is not None:
+        from .evaluate_cmd import held_out
         from .evaluate_cmd import score as score_split
 
         report = score_split(checkpoint, score, "test", load_context(out, ckpt))[0]
-        extra["test"] = {"data": str(score), "split": "test", "points": int(report["points_scored"]),
-                         **{k: report[k] for k in ("miou", "mean_precision", "mean_accuracy", "overall_accuracy")},
-                         "iou": {c["name"]: c["iou"] for c in report["per_class"]}}
+        extra["test"] = held_out(report, score)
         save_context(out, net, ckpt, run_frames, extra=extra)
         console.print(f"held-out test ({score}): mIoU {100 * report['miou']:.2f} %, mean precision "
                       f"{100 * report['mean_precision']:.2f} % (with the dropper refinement)")

@@ -19,7 +19,7 @@ import typer
 from ..core.errors import ParameterError, ReadError, SchemaMismatch
 from .segment_cmd import BLOCK_STRIDE_HELP, parse_block_stride
 
-__all__ = ["evaluate", "dataset_from_contract", "contract_schema"]
+__all__ = ["evaluate", "dataset_from_contract", "contract_schema", "score", "held_out", "record_default"]
 
 def contract_schema(contract: dict[str, Any]) -> Any:
     """The ClassSchema of a contract (``schema`` is a ClassSchema dict or a name), or None."""
@@ -112,10 +112,11 @@ def _context(checkpoint: Path, wanted: bool | None) -> Any:
 
 def score(checkpoint: Path, data: Path, split: str, stage: Any, *, refine: bool | None = None,
           batch_size: int = 16, device: str = "cpu", num_workers: int = 0, tta: bool = False, knn: str = "grid",
-          shifts: int = 1, block_stride: Any = None) -> tuple[dict[str, Any], Any, Any, dict[str, Any]]:
+          shifts: int = 1, block_stride: Any = "auto") -> tuple[dict[str, Any], Any, Any, dict[str, Any]]:
     """Score a checkpoint on a split as ``lidarinspect evaluate`` does (its defaults: the dropper
-    refinement for a catenary model, the grid kNN), ``stage`` as the context stage (None: without).
-    Returns (report, dataset, schema, contract); ``report["refine"]`` says whether it refined."""
+    refinement for a catenary model, overlapping blocks for a building model, the grid kNN), ``stage`` as
+    the context stage (None: without). Returns (report, dataset, schema, contract); ``report["refine"]``
+    and ``report["block_stride"]`` (None for frame windows) say how it labelled."""
     from ..core.schema import get_schema
     from ..models.refine import refinable
     from ..train.evaluate import context_relabeler, dropper_refiner, evaluate_model, scene_points
@@ -132,7 +133,39 @@ def score(checkpoint: Path, data: Path, split: str, stage: Any, *, refine: bool 
                             mirror=tuple(contract["features"]) if tta else None, knn=knn,
                             refine=dropper_refiner(dataset, schema, spacing, points) if refine else None,
                             context=context_relabeler(dataset, stage, spacing, points) if stage is not None else None)
-    return {"refine": refine, **report}, dataset, schema, contract
+    stride = dataset.stride if hasattr(dataset, "block_size") else None
+    return {"refine": refine, "block_stride": stride, **report}, dataset, schema, contract
+
+
+def held_out(report: dict[str, Any], data: str | Path, split: str = "test") -> dict[str, Any]:
+    """What a checkpoint or its context stage keeps of a :func:`score` report (``models --pretrained``
+    lists its ``miou``): the data and scenes, the means, per-class IoU, the points scored, how it labelled."""
+    return {"data": str(data), "split": split, "points": int(report["points_scored"]),
+            **{k: report[k] for k in ("miou", "mean_precision", "mean_accuracy", "overall_accuracy")},
+            "iou": {c["name"]: c["iou"] for c in report["per_class"]}, "scenes": sorted(report.get("scenes") or []),
+            "refine": bool(report.get("refine")),
+            **({"block_stride": report["block_stride"]} if report.get("block_stride") is not None else {})}
+
+
+def record_default(checkpoint: str | Path, data: str | Path, split: str = "test") -> dict[str, Any]:
+    """Score ``checkpoint`` on ``data``'s ``split`` at ``evaluate``'s defaults, without a context stage (a
+    stage keeps its own figures), and keep the figures in its contract as ``metrics.test_default``: what
+    ``models --pretrained`` lists for a model without a stage. The weights are rewritten unchanged
+    (atomically). Returns the figures."""
+    from ..data import as_source
+    from ..models.checkpoint import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(checkpoint)
+    trained = ckpt.contract.get("data") or {}
+    scenes = trained.get("scenes") or {}  # validated on its val_split ('test': an S3DIS test area)
+    seen = set(scenes.get("train") or []) | set(scenes.get(trained.get("val_split") or "val") or [])
+    if overlap := sorted(seen & {e.id for e in as_source(data).split(split)}):
+        raise ParameterError(f"{len(overlap)} {split} scenes of {data} ({overlap[0]}, …) are ones {checkpoint} was "
+                             "trained or validated on: its held-out figures need scenes it never saw")
+    figures = held_out(score(Path(checkpoint), Path(data), split, None)[0], data, split)
+    contract = {**ckpt.contract, "metrics": {**ckpt.metrics, "test_default": figures}}
+    save_checkpoint(checkpoint, ckpt.build_model(), contract)
+    return figures
 
 
 def evaluate(
@@ -188,6 +221,7 @@ def evaluate(
         checkpoint, data, split, stage, refine=refine, batch_size=batch_size, device=device,
         num_workers=num_workers, tta=tta, knn=knn, shifts=shifts, block_stride=parse_block_stride(block_stride))
     refine = report.pop("refine")
+    report.pop("block_stride")
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 

@@ -21,8 +21,9 @@ def _pretrained_table(console: Any) -> None:
     from ..models.pretrained import list_pretrained
 
     table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)",
-                  caption="test mIoU: on held-out scenes; * of the labels `segment` gives by default (the "
-                          "network, its context stage and the dropper refinement), else of the network alone")
+                  caption="test mIoU: on held-out scenes; * of the labels `segment` and `evaluate` give by "
+                          "default (with the model's context stage and dropper refinement, or overlapping blocks), "
+                          "else of the network alone")
     for col in ("name", "model", "classes", "features", "points", "test mIoU", "size", "task"):
         table.add_column(col, justify="right" if col in ("points", "test mIoU", "size") else "left",
                          no_wrap=col in ("name", "test mIoU"))
@@ -31,10 +32,13 @@ def _pretrained_table(console: Any) -> None:
             table.add_row(info.name, "[red]missing from this installation[/red]", "", "", "", "", "", info.task)
             continue
         c = info.contract()
-        test = (c.get("metrics") or {}).get("test") or {}
+        metrics = c.get("metrics") or {}
         stage = context_path(info.path)
+        # the default labels' figures: the context stage's when it has one (they include it), else the
+        # checkpoint's own `test_default` (scripts/ship_pretrained.py), else the network alone's
         staged = (read_context_contract(stage).get("test") or {}) if stage.is_file() else {}
-        test, mark = (staged, " *") if "miou" in staged else (test, "")
+        default = staged if "miou" in staged else metrics.get("test_default") or {}
+        test, mark = (default, " *") if "miou" in default else (metrics.get("test") or {}, "")
         miou = f"{100 * test['miou']:.2f} %{mark}" if isinstance(test.get("miou"), (int, float)) else "-"
         table.add_row(info.name, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
                       ", ".join(c["features"]), str(c["points_per_sample"]), miou,
