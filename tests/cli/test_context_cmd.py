@@ -96,11 +96,14 @@ def test_score_keeps_the_held_out_figures_evaluate_prints(tmp_path, scenes):
     ckpt = tmp_path / "mine.safetensors"
     shutil.copy(pretrained_info("robotnet-catenary").path, ckpt)
     _refused(["train-context", str(ckpt), str(scenes), "--score", str(scenes)], "no test split")
-    assert not context_path(ckpt).exists()  # refused before fitting
+    _refused(["train-context", str(ckpt), str(held), "--split", "test", "--score", str(held)],
+             "(catenary-s535353, …) are ones the stage is fitted on")
+    assert not context_path(ckpt).exists()  # both refused before fitting
     r = runner.invoke(app, ["train-context", str(ckpt), str(scenes), "--epochs", "1", "--hidden", "16",
                             "--threads", "1", "--score", str(held)])
     assert r.exit_code == 0, r.output
     scored = load_context(context_path(ckpt), load_pretrained("robotnet-catenary")).contract["test"]
+    assert scored["scenes"] == ["catenary-s535353"] and scored["refine"] is True  # what it scored, and how
     r = runner.invoke(app, ["evaluate", str(ckpt), str(held), "-o", str(tmp_path / "ev")])
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "ev" / "report.json").read_text())
