@@ -5,19 +5,38 @@ torch is imported only when the command runs, so the CLI starts fast.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from ..core.errors import ParameterError
 
-__all__ = ["models"]
+__all__ = ["models", "listed_figures"]
+
+
+def listed_figures(checkpoint: Path) -> tuple[dict[str, Any], bool]:
+    """The held-out figures ``models --pretrained`` lists for a checkpoint, and whether they are those of
+    the labels ``segment`` gives by default: its context stage's when it has one fitted to these weights
+    (they include the stage), else its own ``metrics.test_default`` (``evaluate_cmd.record_default``),
+    else the network alone's ``metrics.test``."""
+    from ..models.checkpoint import read_contract, read_weights_digest
+    from ..models.context import context_path, read_context_contract
+
+    metrics = read_contract(checkpoint).get("metrics") or {}
+    stage = context_path(checkpoint)
+    if stage.is_file():
+        staged = read_context_contract(stage)
+        if "miou" in (staged.get("test") or {}) and staged.get("base_sha256") == read_weights_digest(checkpoint):
+            return staged["test"], True
+    if "miou" in (metrics.get("test_default") or {}):
+        return metrics["test_default"], True
+    return metrics.get("test") or {}, False
 
 
 def _pretrained_table(console: Any) -> None:
     from rich.table import Table
 
-    from ..models.context import context_path, read_context_contract
     from ..models.pretrained import list_pretrained
 
     table = Table(title="pretrained checkpoints shipped in the package (`--card NAME` prints a model card)",
@@ -32,13 +51,8 @@ def _pretrained_table(console: Any) -> None:
             table.add_row(info.name, "[red]missing from this installation[/red]", "", "", "", "", "", info.task)
             continue
         c = info.contract()
-        metrics = c.get("metrics") or {}
-        stage = context_path(info.path)
-        # the default labels' figures: the context stage's when it has one (they include it), else the
-        # checkpoint's own `test_default` (scripts/ship_pretrained.py), else the network alone's
-        staged = (read_context_contract(stage).get("test") or {}) if stage.is_file() else {}
-        default = staged if "miou" in staged else metrics.get("test_default") or {}
-        test, mark = (default, " *") if "miou" in default else (metrics.get("test") or {}, "")
+        test, default = listed_figures(info.path)
+        mark = " *" if default else ""
         miou = f"{100 * test['miou']:.2f} %{mark}" if isinstance(test.get("miou"), (int, float)) else "-"
         table.add_row(info.name, c["model"]["name"], f"{c['schema']['name']} ({len(c['schema']['classes'])})",
                       ", ".join(c["features"]), str(c["points_per_sample"]), miou,

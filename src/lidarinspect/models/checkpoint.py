@@ -41,7 +41,7 @@ from ..core.errors import ParameterError, ReadError, SchemaMismatch
 from ..core.schema import ClassSchema, get_schema
 
 __all__ = ["FORMAT", "VERSION", "Checkpoint", "save_checkpoint", "load_checkpoint", "read_contract",
-           "state_path", "save_state", "load_state", "versions", "weights_digest"]
+           "read_weights_digest", "state_path", "save_state", "load_state", "versions", "weights_digest"]
 
 FORMAT = "lidarinspect-checkpoint"
 VERSION = 1
@@ -185,6 +185,14 @@ def read_contract(path: str | os.PathLike) -> dict[str, Any]:
     """The contract of a checkpoint, without loading its weights."""
     path = Path(path)
     return _parse_contract(_open(path, tensors=False)[0], path)
+
+
+def read_weights_digest(path: str | os.PathLike) -> str | None:
+    """The SHA-256 of a checkpoint's weights as written (:func:`weights_digest`), without loading them."""
+    path = Path(path)
+    meta = _open(path, tensors=False)[0]
+    _parse_contract(meta, path)
+    return meta.get(_HASH_KEY)
 
 
 def _same_schema(a: ClassSchema, b: ClassSchema) -> bool:
