@@ -57,3 +57,18 @@ def assert_same_cloud(back, cloud, schema="s3dis"):
         assert back.fields[key].dtype == want.dtype, key
         assert back.fields[key].shape == want.shape, key
         assert np.array_equal(back.fields[key], want), key
+
+
+def s3dis_tree(root, areas=(1, 5), side=2.0, per_class=300, seed=0):
+    """A fake S3DIS tree under ``root/s3dis``: one office per ``Area_N`` holding a floor, a ceiling and a
+    chair layer of ``per_class`` points each (x y z r g b Annotations files). Returns the tree's root."""
+    rng = np.random.default_rng(seed)
+    for area in areas:
+        ann = root / "s3dis" / f"Area_{area}" / "office_1" / "Annotations"
+        ann.mkdir(parents=True)
+        for cls, z in [("floor", 0.0), ("ceiling", 2.5), ("chair", 0.5)]:
+            pts = np.column_stack([rng.uniform(0, side, per_class), rng.uniform(0, side, per_class),
+                                   np.full(per_class, z) + rng.normal(0, 0.02, per_class),
+                                   rng.integers(0, 256, (per_class, 3))])
+            np.savetxt(ann / f"{cls}_1.txt", pts, fmt="%.4f %.4f %.4f %d %d %d")
+    return root / "s3dis"

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 import torch
 from typer.testing import CliRunner
 
+from _clouds import s3dis_tree
 from lidarinspect.cli.evaluate_cmd import record_default
 from lidarinspect.cli.main import app
 from lidarinspect.core.errors import ParameterError, ReadError
@@ -19,15 +19,7 @@ from lidarinspect.train import TrainConfig, fit
 
 def _tree(root):
     """A fake S3DIS tree: Area_1 to train on, Area_2 to validate on, Area_5 the test area."""
-    rng = np.random.default_rng(0)
-    for area, room in [("Area_1", "office_1"), ("Area_2", "office_1"), ("Area_5", "office_1")]:
-        ann = root / "s3dis" / area / room / "Annotations"
-        ann.mkdir(parents=True)
-        for cls, z in [("floor", 0.0), ("ceiling", 2.5), ("chair", 0.5)]:
-            pts = np.column_stack([rng.uniform(0, 3, 400), rng.uniform(0, 3, 400), np.full(400, z) +
-                                   rng.normal(0, 0.02, 400), rng.integers(0, 256, (400, 3))])
-            np.savetxt(ann / f"{cls}_1.txt", pts, fmt="%.4f %.4f %.4f %d %d %d")
-    return root / "s3dis"
+    return s3dis_tree(root, areas=(1, 2, 5), side=3.0, per_class=400)
 
 
 def _fit(data, out, **kw):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from _clouds import s3dis_tree
 from lidarinspect import io
 from lidarinspect.core import PointCloud
 from lidarinspect.core.errors import ParameterError, SchemaMismatch
@@ -295,15 +296,7 @@ def test_plain_folder_without_validation(tmp_path):
 
 def test_s3dis_tree_trains_on_room_blocks(tmp_path):
     """A fake S3DIS tree: blocks with the 9 PointNet features, validating on the test area."""
-    rng = np.random.default_rng(0)
-    for area, room in [("Area_1", "office_1"), ("Area_5", "office_1")]:
-        ann = tmp_path / "s3dis" / area / room / "Annotations"
-        ann.mkdir(parents=True)
-        for cls, z in [("floor", 0.0), ("ceiling", 2.5), ("chair", 0.5)]:
-            pts = np.column_stack([rng.uniform(0, 2, 300), rng.uniform(0, 2, 300), np.full(300, z) +
-                                   rng.normal(0, 0.02, 300), rng.integers(0, 256, (300, 3))])
-            np.savetxt(ann / f"{cls}_1.txt", pts, fmt="%.4f %.4f %.4f %d %d %d")
-    cfg = TrainConfig(data=str(tmp_path / "s3dis"), model="pointnet", val_split="test", points=64, batch_size=4,
+    cfg = TrainConfig(data=str(s3dis_tree(tmp_path)), model="pointnet", val_split="test", points=64, batch_size=4,
                       epochs=1, block_stride=1.0, out=str(tmp_path / "run"), progress=False, augment=["rotate"])
     res = fit(cfg)
     ckpt = load_checkpoint(res.best, expect_schema="s3dis", expect_features=["xyz", "rgb", "room_xyz"])
