@@ -83,6 +83,14 @@ def test_features_depend_only_on_their_run_and_not_on_an_offset():
     assert np.allclose(moved, whole, atol=1e-6)
     # a run boundary cuts the context: the same points in runs of 400 frames see across it
     assert not np.array_equal(context_features(xyz, frame, prob, 400), whole)
+    # a mask keeps some points' rows only, in order, each as computed with every point in its boxes;
+    # the same with the points out of frame order (runs as index arrays, the rows put back where they belong)
+    mask = np.random.default_rng(1).random(len(xyz)) < 0.3
+    assert np.array_equal(context_features(xyz, frame, prob, run, mask=mask), whole[mask])
+    order = np.random.default_rng(2).permutation(len(xyz))
+    shuffled = context_features(xyz[order], frame[order], prob[order], run, mask=mask[order])
+    assert np.allclose(shuffled, whole[order][mask[order]], atol=1e-5)  # the box sums in another order
+    assert context_features(xyz, frame, prob, run, mask=np.zeros(len(xyz), bool)).shape == (0, whole.shape[1])
 
 
 def test_bad_shapes_are_refused():
@@ -93,6 +101,8 @@ def test_bad_shapes_are_refused():
         context_features(xyz, frame, prob[:10], 960)
     with pytest.raises(ParameterError, match="run_frames"):
         context_features(xyz, frame, prob, 0)
+    with pytest.raises(ParameterError, match="mask must be"):
+        context_features(xyz, frame, prob, 960, mask=np.ones(10, bool))
 
 
 def test_softmax_evidence_is_the_mean_log_probability_renormalised():

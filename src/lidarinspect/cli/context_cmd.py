@@ -99,9 +99,9 @@ def train_context(
         frames = np.asarray(cloud.fields["frame"]).astype(np.int64) if "frame" in cloud.fields else \
             np.floor(cloud.xyz[:, 2] / seg.frame_spacing).astype(np.int64)
         prob = softmax_evidence(pred.logp[keep], pred.votes[keep])
-        feats = context_features(cloud.xyz[keep], frames[keep], prob, run_frames)
         fit = ~sure_points(prob, ckpt.schema.names)  # the points the stage will relabel
-        scenes.append((feats[fit], lut[np.asarray(cloud.fields["label"]).astype(np.int64)[keep]][fit]))
+        feats = context_features(cloud.xyz[keep], frames[keep], prob, run_frames, mask=fit)
+        scenes.append((feats, lut[np.asarray(cloud.fields["label"]).astype(np.int64)[keep]][fit]))
     predicted = time.perf_counter() - t0
     console.print(f"{len(scenes)} scenes labelled by {ckpt.model_name} in {predicted:.0f} s; fitting the context stage")
     net, info = fit_context(scenes, len(ckpt.schema), hidden=hidden, epochs=epochs, lr=lr, seed=seed,

@@ -221,14 +221,14 @@ def evaluate(
         checkpoint, data, split, stage, refine=refine, batch_size=batch_size, device=device,
         num_workers=num_workers, tta=tta, knn=knn, shifts=shifts, block_stride=parse_block_stride(block_stride))
     refine = report.pop("refine")
-    report.pop("block_stride")
+    block_stride = report.pop("block_stride")
     name = _model_name(contract)
     from ..train._data import scene_label_rules
 
     rules = set(scene_label_rules(dataset.source, [split]))
     trained = (contract.get("data") or {}).get("label_rule", "nearest" if schema.name == "catenary" else None)
     report = {"model": name, "checkpoint": str(checkpoint), "data": str(data), "split": split, "tta": tta, "refine": refine, "context": stage is not None, "shifts": shifts, "knn": knn,
-              "block_stride": dataset.stride if hasattr(dataset, "block_size") else None,
+              "block_stride": block_stride,
               "label_rule": ", ".join(sorted(rules)) or None, **report}
     title = (f"{name}{' + mirrored (--tta)' if tta else ''}{' + context stage' if stage is not None else ''}"
              f"{' + dropper refinement' if refine else ''}"

@@ -131,13 +131,15 @@ def _run_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray,
     return np.concatenate(cols + offsets + by_class, axis=1).astype(np.float32)
 
 
-def context_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray, run_frames: int) -> np.ndarray:
+def context_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray, run_frames: int,
+                     mask: np.ndarray | None = None) -> np.ndarray:
     """The context stage's input, computed per aligned run of ``run_frames`` frames (a run's features
     depend on its own points only): (n, K · 34 + 8 + 12) float32 — the point's probabilities and their
     logarithms / 10, then per box (4 spatial, 4 per-frame) the mean probabilities and log(1 + points) / 5,
     then per spatial box the point's offset (3) from the mean position of the box's points, in box sizes,
     then per box (4 spatial, then 4 per-frame) its offset from each class's probability-weighted centroid
-    in the box (3 · K: across, up, along; in box sizes, along the track in frames for the per-frame boxes)."""
+    in the box (3 · K: across, up, along; in box sizes, along the track in frames for the per-frame boxes).
+    ``mask`` (n,) bool: the rows of only those points, in order (the boxes still count every point)."""
     xyz = np.asarray(xyz, np.float64)
     frames = np.asarray(frames).astype(np.int64).reshape(-1)
     prob = np.asarray(prob, np.float64)
@@ -147,9 +149,16 @@ def context_features(xyz: np.ndarray, frames: np.ndarray, prob: np.ndarray, run_
                              f"{xyz.shape}, frames {frames.shape}, prob {prob.shape}")
     if run_frames < 1:
         raise ParameterError(f"context_features: run_frames must be >= 1, got {run_frames}")
-    out = np.zeros((n, feature_count(prob.shape[1])), np.float32)
+    mask = np.ones(n, bool) if mask is None else np.asarray(mask)
+    if mask.shape != (n,) or mask.dtype != bool:
+        raise ParameterError(f"context_features: mask must be (n,) bool, got {mask.shape} {mask.dtype}")
+    slot = np.cumsum(mask) - 1  # each kept point's output row
+    out = np.zeros((int(mask.sum()), feature_count(prob.shape[1])), np.float32)
     for rows in _runs(frames, run_frames):
-        out[rows] = _run_features(xyz[rows], frames[rows], prob[rows])
+        want = np.flatnonzero(mask[rows])
+        if want.size:
+            at = np.arange(rows.start, rows.stop)[want] if isinstance(rows, slice) else rows[want]
+            out[slot[at]] = _run_features(xyz[rows], frames[rows], prob[rows], want)
     return out
 
 
